@@ -1,0 +1,19 @@
+"""Shared test set-up: a persistent JAX compilation cache and shared models.
+
+MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
+functions are shared across tests through session fixtures, and JAX's
+persistent cache keeps compilations between runs (CI starts empty).
+"""
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import jax  # noqa: E402
+
+_CACHE = os.environ.get("MJX_LOCO_JAX_CACHE",
+                        os.path.join(os.path.dirname(os.path.dirname(__file__)), ".jax_cache"))
+jax.config.update("jax_compilation_cache_dir", _CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
