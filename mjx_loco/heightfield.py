@@ -52,7 +52,7 @@ class GridConfig:
 
   size_x: float = 12.0
   size_y: float = 12.0
-  cell: float = 0.05
+  cell: float = 0.04
   z_min: float = -1.0
   z_max: float = 2.0
   base: float = 0.2
