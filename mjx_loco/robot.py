@@ -58,8 +58,9 @@ TRUNK_HALF = np.array([0.2808, 0.086, 0.09375], np.float32)
 _corners = np.array([[sx, sy, sz] for sx in (-1, 0, 1) for sy in (-1, 1) for sz in (-1, 1)],
                     np.float32)
 TRUNK_POINTS = _corners * TRUNK_HALF  # 12 points: corners and mid-edges
-# Knee and mid-shin points (in calf frames) for the cheap shin test.
-SHIN_POINTS_Z = np.array([0.0, -0.11], np.float32)
+# Points along each shin, knee to just above the toe (calf frame z), for the
+# cheap shin test: 5 cm apart, closer than any pillar footprint (>= 3 cells).
+SHIN_POINTS_Z = np.array([0.0, -0.05, -0.10, -0.15, -0.20], np.float32)
 
 PRESETS = ("paper", "fast")
 
@@ -344,7 +345,8 @@ def shin_ground_clearance(grid: GridConfig, heights: jax.Array, data: mjx.Data) 
   """
   from mjx_loco.heightfield import height_at
   ids = body_ids()
-  local = np.stack([np.zeros(2), np.zeros(2), SHIN_POINTS_Z], axis=1).astype(np.float32)
+  n = len(SHIN_POINTS_Z)
+  local = np.stack([np.zeros(n), np.zeros(n), SHIN_POINTS_Z], axis=1).astype(np.float32)
   pts = jnp.concatenate([body_frame_points(data, ids[f"{leg}_calf"], local) for leg in LEGS])
   return jnp.min(pts[:, 2] - height_at(grid, heights, pts[:, 0], pts[:, 1]))
 
