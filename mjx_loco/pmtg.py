@@ -1,0 +1,505 @@
+"""Policies Modulating Trajectory Generators (PMTG) and the reactive baseline.
+
+The paper's locomotion component (Escontrela et al. 2020, after Iscen et al.
+2018): the policy outputs trajectory-generator (TG) parameters and a residual,
+and the joint targets are ``a_t = mu_tg + mu_fb``. Its ablation, the reactive
+policy, outputs joint targets around the standing pose directly. Both are
+selected by ``PMTGConfig.action_mode`` and both clip targets to the joint
+limits. Equations: ``shared/reference/FACTS.md`` section 2.
+
+THE ENVIRONMENT'S ENTRY POINTS (once per policy step, jit/vmap-able):
+
+    tg_state = initial_tg_state()                        # at reset
+    targets, tg_state, tg_obs = action_to_targets(config, action, tg_state, dt)
+    data = robot.physics_step(mx, data, hfield, targets, physics)
+
+with ``dt = physics.control_dt``, ``action`` of ``action_size(config)`` dims
+and ``tg_obs`` of ``tg_observation_size(config)`` dims (the paper's s_TG).
+
+Action layout (``action_mode='pmtg'``, 16 dims)::
+
+    [0] frequency            Hz, in frequency_range
+    [1] intensity            in intensity_range (scales stride and foot lift)
+    [2] walking_height       rad of leg extension, in walking_height_range
+    [3] swing_stance_ratio   swing speed / stance speed, in swing_stance_ratio_range
+    [4:16] residuals         rad, +-residual_scale, joint order FR, FL, RR, RL
+                             x (abduction, hip, knee)
+
+``action_mode='reactive'`` (12 dims): targets = STANDING_POSE + reactive_scale
+* squash(action), same joint order.
+
+Squashing (``PMTGConfig.squash``): each action entry u is first mapped into
+[-1, 1] by ``s = tanh(u)`` (``'tanh'``: for unbounded policy outputs, a zero
+output gives the middle of every range) or ``s = clip(u, -1, 1)`` (``'clip'``:
+for policies whose outputs are already bounded, e.g. Brax PPO's default
+``NormalTanhDistribution``, which applies tanh itself -- a second tanh would
+leave the ends of every range out of reach). Then a TG parameter in
+[lo, hi] is ``lo + (hi - lo) * (s + 1) / 2`` and a residual is
+``residual_scale * s``.
+
+The trajectory generator (bullet3's ``tg_simple.py`` / ``controller_simple.py``):
+
+* One phase integrator phi in [0, 2 pi). Stance is phi < pi, swing phi >= pi.
+  Time runs uniformly through the cycle fraction tau in [0, 1); stance takes
+  the first ``r / (r + 1)`` of it, so phi advances by
+  ``2 pi f dt (r + 1) / (2 r)`` in stance and ``2 pi f dt (r + 1) / 2`` in swing
+  (r = swing_stance_ratio). A leg with gait offset o is at cycle fraction
+  tau + o (offsets are fractions of the cycle *time*, as in tg_simple).
+* Per leg, in (swing, extend) leg space:
+  ``swing = I (center_swing + swing_amplitude cos phi)``,
+  ``extend = h + I A(phi) sin phi``, ``A = lift_amplitude`` in swing and
+  ``stance_amplitude`` in stance. sin phi < 0 in swing, so the leg shortens.
+* Laikago mapping (SDK convention, measured on our model): ``abduction = 0``,
+  ``hip = pi/4 - swing - extend/2``, ``knee = -pi/2 + extend``. With this
+  mapping ``swing`` is exactly the angle of the hip-to-toe line from vertical
+  (positive = foot forward) and the hip-to-toe distance is
+  ``2 L cos(pi/4 - extend/2)`` (L = 0.25 m thigh = calf), see ``foot_in_hip_frame``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_loco import robot
+
+TWO_PI = 2.0 * math.pi
+LINK_LENGTH = 0.25  # thigh = calf length, FACTS.md section 3
+
+ACTION_MODES = ("pmtg", "reactive")
+SQUASHES = ("tanh", "clip")
+TG_PARAM_NAMES = ("frequency", "intensity", "walking_height", "swing_stance_ratio")
+NUM_TG_PARAMS = len(TG_PARAM_NAMES)
+
+# Gait offsets as published (fraction of a cycle, legs FL, RL, FR, RR) ...
+_PUBLISHED_LEG_ORDER = ("FL", "RL", "FR", "RR")
+_PUBLISHED_OFFSETS = {
+    "walk": (0.0, 0.25, 0.5, 0.75),
+    "trot": (0.0, 0.5, 0.5, 0.0),
+    "pace": (0.0, 0.0, 0.5, 0.5),
+    "bound": (0.0, 0.5, 0.0, 0.5),
+}
+# ... re-indexed into our leg order FR, FL, RR, RL by name, not by position.
+GAIT_OFFSETS = {
+    gait: tuple(offsets[_PUBLISHED_LEG_ORDER.index(leg)] for leg in robot.LEGS)
+    for gait, offsets in _PUBLISHED_OFFSETS.items()
+}
+GAITS = tuple(GAIT_OFFSETS)
+
+
+def _check_range(name: str, value, lower: float = -math.inf, upper: float = math.inf,
+                 lower_open: bool = False) -> None:
+  """A (lo, hi) pair of finite floats with lower <= lo <= hi <= upper."""
+  ok = (isinstance(value, tuple) and len(value) == 2
+        and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value))
+  if ok:
+    lo, hi = value
+    ok = lo <= hi and (lo > lower if lower_open else lo >= lower) and hi <= upper
+  if not ok:
+    bracket = "(" if lower_open else "["
+    raise ValueError(
+        f"{name}={value!r} is invalid: accepted is a tuple (lo, hi) of finite "
+        f"floats with lo <= hi inside {bracket}{lower}, {upper}]")
+
+
+def _check_scalar(name: str, value, lower: float = -math.inf, upper: float = math.inf) -> None:
+  if not (isinstance(value, (int, float)) and math.isfinite(value) and lower <= value <= upper):
+    raise ValueError(f"{name}={value!r} is invalid: accepted range is [{lower}, {upper}]")
+
+
+@dataclasses.dataclass(frozen=True)
+class PMTGConfig:
+  """Static configuration of the locomotion action space (hashable: jit-static).
+
+  Attributes:
+    action_mode: ``'pmtg'`` (TG parameters + residuals) or ``'reactive'``
+      (joint targets around the standing pose; the paper's ablation).
+    gait: leg phase offsets, one of ``GAITS``.
+    squash: how an action entry is mapped into [-1, 1] (module doc).
+    frequency_range: gait frequency f in Hz (FACTS: [2, 4]).
+    intensity_range: I, scales stride and lift (FACTS: [0, 1]).
+    walking_height_range: leg extension h at rest, rad. 0.32 is the standing
+      pose's leg length (0.405 m hip-to-toe); the default range is centred
+      there so a zero policy output keeps the standing height.
+    swing_stance_ratio_range: r = swing speed / stance speed; stance lasts
+      r / (r + 1) of a cycle. tg_simple's bounds are [0.2, 5].
+    residual_scale: residual bound in rad (FACTS: 0.35).
+    reactive_scale: reactive action bound around the standing pose, rad.
+      The default 1.0 lets the reactive policy reach most of the range the
+      TG + residual can (TG swing of +-0.5 rad plus residuals).
+    swing_amplitude, lift_amplitude, stance_amplitude, center_swing: the
+      TG's leg-trajectory shape (bullet3 controller_simple defaults: 0.5,
+      0.9, -0.02, 0). lift_amplitude is the swing height at I = 1, in rad
+      of leg extension.
+  """
+
+  action_mode: str = "pmtg"
+  gait: str = "trot"
+  squash: str = "tanh"
+  frequency_range: tuple = (2.0, 4.0)
+  intensity_range: tuple = (0.0, 1.0)
+  walking_height_range: tuple = (0.02, 0.62)
+  swing_stance_ratio_range: tuple = (0.5, 4.0)
+  residual_scale: float = 0.35
+  reactive_scale: float = 1.0
+  swing_amplitude: float = 0.5
+  lift_amplitude: float = 0.9
+  stance_amplitude: float = -0.02
+  center_swing: float = 0.0
+
+  def __post_init__(self):
+    if self.action_mode not in ACTION_MODES:
+      raise ValueError(f"action_mode={self.action_mode!r} is invalid: accepted values are {ACTION_MODES}")
+    if self.gait not in GAITS:
+      raise ValueError(f"gait={self.gait!r} is invalid: accepted values are {GAITS}")
+    if self.squash not in SQUASHES:
+      raise ValueError(f"squash={self.squash!r} is invalid: accepted values are {SQUASHES}")
+    # Frequency must be positive: the phase only runs forwards.
+    _check_range("frequency_range", self.frequency_range, 0.0, 50.0, lower_open=True)
+    _check_range("intensity_range", self.intensity_range, 0.0, 2.0)
+    # Extension beyond ~0.96 rad is past the knee's upper limit (-35 deg).
+    _check_range("walking_height_range", self.walking_height_range, -1.2, 0.96)
+    _check_range("swing_stance_ratio_range", self.swing_stance_ratio_range, 0.0, 20.0,
+                 lower_open=True)
+    _check_scalar("residual_scale", self.residual_scale, 0.0, math.pi)
+    _check_scalar("reactive_scale", self.reactive_scale, 0.0, math.pi)
+    _check_scalar("swing_amplitude", self.swing_amplitude, 0.0, 1.5)
+    _check_scalar("lift_amplitude", self.lift_amplitude, 0.0, 2.0)
+    _check_scalar("stance_amplitude", self.stance_amplitude, -1.0, 1.0)
+    _check_scalar("center_swing", self.center_swing, -1.0, 1.0)
+
+  def param_range(self, name: str) -> tuple:
+    return getattr(self, f"{name}_range")
+
+  @property
+  def leg_offsets(self) -> np.ndarray:
+    """Gait offsets in our leg order FR, FL, RR, RL, fractions of a cycle."""
+    return np.asarray(GAIT_OFFSETS[self.gait], np.float32)
+
+
+class TGParams(NamedTuple):
+  """TG parameters; each field a float array of the same (batch) shape."""
+
+  frequency: jax.Array
+  intensity: jax.Array
+  walking_height: jax.Array
+  swing_stance_ratio: jax.Array
+
+
+class TGState(NamedTuple):
+  """The TG's state: the main integrator's phase in [0, 2 pi), batch shape."""
+
+  phase: jax.Array
+
+
+def initial_tg_state(phase=0.0) -> TGState:
+  """TG state at reset; pass an array of phases for a batch (or random starts)."""
+  return TGState(phase=jnp.mod(jnp.asarray(phase, jnp.float32), TWO_PI))
+
+
+def make_tg_params(config: PMTGConfig = PMTGConfig(), *, frequency: float, intensity: float,
+                   walking_height: float, swing_stance_ratio: float) -> TGParams:
+  """Fixed (host-side) TG parameters, checked against the config's ranges.
+
+  Raises ValueError naming the field for a value outside its range (e.g. a
+  negative frequency). Inside jit, ranges are guaranteed by squashing instead.
+  """
+  values = dict(frequency=frequency, intensity=intensity, walking_height=walking_height,
+                swing_stance_ratio=swing_stance_ratio)
+  for name, value in values.items():
+    lo, hi = config.param_range(name)
+    arr = np.asarray(value, np.float64)
+    if not (np.all(np.isfinite(arr)) and np.all(arr >= lo) and np.all(arr <= hi)):
+      raise ValueError(f"{name}={value!r} is invalid: accepted range is [{lo}, {hi}] "
+                       f"(PMTGConfig.{name}_range)")
+  return TGParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+
+
+# ----------------------------------------------------------------------------
+# Phase integration
+
+
+def stance_fraction(swing_stance_ratio: jax.Array) -> jax.Array:
+  """Fraction of the cycle time spent in stance: r / (r + 1)."""
+  return swing_stance_ratio / (swing_stance_ratio + 1.0)
+
+
+def phase_to_cycle_fraction(phase: jax.Array, swing_stance_ratio: jax.Array) -> jax.Array:
+  """phi in [0, 2 pi) -> tau in [0, 1): piecewise linear, stance first."""
+  beta = stance_fraction(swing_stance_ratio)
+  in_stance = phase < math.pi
+  return jnp.where(in_stance, beta * phase / math.pi,
+                   beta + (1.0 - beta) * (phase - math.pi) / math.pi)
+
+
+def cycle_fraction_to_phase(tau: jax.Array, swing_stance_ratio: jax.Array) -> jax.Array:
+  """tau in [0, 1) -> phi in [0, 2 pi): the inverse of phase_to_cycle_fraction."""
+  beta = stance_fraction(swing_stance_ratio)
+  in_stance = tau < beta
+  # Both branches are evaluated by where; keep the unused divisor non-zero.
+  stance_phase = math.pi * tau / jnp.maximum(beta, 1e-6)
+  swing_phase = math.pi + math.pi * (tau - beta) / jnp.maximum(1.0 - beta, 1e-6)
+  return jnp.where(in_stance, stance_phase, swing_phase)
+
+
+def advance_phase(phase: jax.Array, frequency: jax.Array, swing_stance_ratio: jax.Array,
+                  dt: float) -> jax.Array:
+  """One integrator step: cycle time advances by f dt, wrapping at one cycle.
+
+  Equivalent to bullet3's piecewise integration (stance rate
+  2 pi f (r+1)/(2r), swing rate 2 pi f (r+1)/2), including steps that cross
+  the stance/swing boundary.
+  """
+  tau = phase_to_cycle_fraction(phase, swing_stance_ratio)
+  tau = jnp.mod(tau + frequency * dt, 1.0)
+  return jnp.mod(cycle_fraction_to_phase(tau, swing_stance_ratio), TWO_PI)
+
+
+def leg_phases(phase: jax.Array, swing_stance_ratio: jax.Array,
+               config: PMTGConfig = PMTGConfig()) -> jax.Array:
+  """Phase of each leg (batch..., 4), order FR, FL, RR, RL.
+
+  Offsets are fractions of cycle time, added in tau space so that every leg
+  spends the same r / (r + 1) of the cycle in stance.
+  """
+  tau = phase_to_cycle_fraction(phase, swing_stance_ratio)[..., None]
+  tau_legs = jnp.mod(tau + jnp.asarray(config.leg_offsets), 1.0)
+  return cycle_fraction_to_phase(tau_legs, jnp.asarray(swing_stance_ratio)[..., None])
+
+
+# ----------------------------------------------------------------------------
+# Leg trajectory and the Laikago mapping
+
+
+def swing_extend(leg_phase: jax.Array, intensity: jax.Array, walking_height: jax.Array,
+                 config: PMTGConfig = PMTGConfig()) -> tuple[jax.Array, jax.Array]:
+  """(swing, extend) for legs at ``leg_phase``; intensity/height broadcast."""
+  intensity = jnp.asarray(intensity)[..., None]
+  walking_height = jnp.asarray(walking_height)[..., None]
+  swing = intensity * (config.center_swing + config.swing_amplitude * jnp.cos(leg_phase))
+  in_swing = leg_phase >= math.pi
+  amplitude = jnp.where(in_swing, config.lift_amplitude, config.stance_amplitude)
+  extend = walking_height + intensity * amplitude * jnp.sin(leg_phase)
+  return swing, extend
+
+
+def leg_space_to_joints(swing: jax.Array, extend: jax.Array) -> jax.Array:
+  """(batch..., 4) swing/extend -> (batch..., 12) joint angles, SDK convention."""
+  abduction = jnp.zeros_like(swing)
+  hip = math.pi / 4 - swing - 0.5 * extend
+  knee = -math.pi / 2 + extend
+  per_leg = jnp.stack([abduction, hip, knee], axis=-1)  # (..., 4, 3)
+  return per_leg.reshape(per_leg.shape[:-2] + (robot.NUM_JOINTS,))
+
+
+def tg_step(params: TGParams, state: TGState, dt: float,
+            config: PMTGConfig = PMTGConfig()) -> tuple[jax.Array, TGState]:
+  """Advance the TG by ``dt`` and return (joint targets (..., 12), new state).
+
+  Pure; ``config`` is static. Targets are computed at the new phase (as in
+  bullet3's get_actions) and clipped to the joint limits. ``params`` must lie
+  in the config's ranges: ``action_to_targets`` and ``make_tg_params``
+  guarantee it.
+  """
+  phase = advance_phase(state.phase, params.frequency, params.swing_stance_ratio, dt)
+  phases = leg_phases(phase, params.swing_stance_ratio, config)
+  swing, extend = swing_extend(phases, params.intensity, params.walking_height, config)
+  targets = robot.clip_targets(leg_space_to_joints(swing, extend))
+  return targets, TGState(phase=phase)
+
+
+def tg_observation(state: TGState) -> jax.Array:
+  """The paper's s_TG: [(cos phi + 1) / 2, (sin phi + 1) / 2], shape (..., 2)."""
+  return jnp.stack([(jnp.cos(state.phase) + 1.0) / 2.0,
+                    (jnp.sin(state.phase) + 1.0) / 2.0], axis=-1)
+
+
+def foot_in_hip_frame(joints: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """Sagittal forward kinematics: toe (x, z) relative to the hip-pitch axis.
+
+  ``joints`` (..., 12) -> x, z each (..., 4). x forward, z up (negative below
+  the hip). Planar: ignores abduction and the 0.037 m thigh offset, which do
+  not change the sagittal coordinates at zero abduction.
+  """
+  per_leg = joints.reshape(joints.shape[:-1] + (4, 3))
+  hip, knee = per_leg[..., 1], per_leg[..., 2]
+  x = -LINK_LENGTH * (jnp.sin(hip) + jnp.sin(hip + knee))
+  z = -LINK_LENGTH * (jnp.cos(hip) + jnp.cos(hip + knee))
+  return x, z
+
+
+# ----------------------------------------------------------------------------
+# Policy-facing interface
+
+
+def action_size(config: PMTGConfig) -> int:
+  return NUM_TG_PARAMS + robot.NUM_JOINTS if config.action_mode == "pmtg" else robot.NUM_JOINTS
+
+
+def tg_observation_size(config: PMTGConfig) -> int:
+  """2 for PMTG; 0 for the reactive baseline, which has no TG to observe."""
+  return 2 if config.action_mode == "pmtg" else 0
+
+
+def squash(config: PMTGConfig, action: jax.Array) -> jax.Array:
+  """Policy output -> [-1, 1] (module doc: 'tanh' or 'clip')."""
+  if config.squash == "tanh":
+    return jnp.tanh(action)
+  return jnp.clip(action, -1.0, 1.0)
+
+
+def _unit_to_range(s: jax.Array, lo: float, hi: float) -> jax.Array:
+  return lo + (hi - lo) * (s + 1.0) * 0.5
+
+
+def decode_tg_params(config: PMTGConfig, action: jax.Array) -> TGParams:
+  """The TG parameters of a PMTG action (..., 16), each inside its range."""
+  s = squash(config, action[..., :NUM_TG_PARAMS])
+  return TGParams(*(_unit_to_range(s[..., i], *config.param_range(name))
+                    for i, name in enumerate(TG_PARAM_NAMES)))
+
+
+def encode_tg_params(config: PMTGConfig, params: TGParams) -> jax.Array:
+  """The inverse of decode_tg_params: pre-squash action entries (..., 4).
+
+  For open-loop rollouts through the policy interface and for initialising a
+  policy's output bias at a known gait. Values at a range end map to the
+  largest finite pre-image (|s| = 1 - 1e-6 for tanh).
+  """
+  entries = []
+  for name in TG_PARAM_NAMES:
+    lo, hi = config.param_range(name)
+    value = jnp.asarray(getattr(params, name), jnp.float32)
+    s = jnp.where(hi > lo, 2.0 * (value - lo) / max(hi - lo, 1e-12) - 1.0, 0.0)
+    s = jnp.clip(s, -1.0 + 1e-6, 1.0 - 1e-6)
+    entries.append(jnp.arctanh(s) if config.squash == "tanh" else s)
+  return jnp.stack(entries, axis=-1)
+
+
+def action_to_targets(config: PMTGConfig, action: jax.Array, tg_state: TGState,
+                      dt: float) -> tuple[jax.Array, TGState, jax.Array]:
+  """THE per-policy-step call of the environment.
+
+  (action (..., action_size), tg_state, dt = control_dt) ->
+  (joint targets (..., 12) inside the joint limits, new tg_state,
+  TG observation (..., tg_observation_size) of the new state).
+
+  PMTG: targets = clip(TG(params) + residual_scale * squash(residuals)).
+  Reactive: targets = clip(STANDING_POSE + reactive_scale * squash(action));
+  the TG state passes through unchanged and the observation is empty.
+  """
+  if action.shape[-1] != action_size(config):
+    raise ValueError(f"action.shape={action.shape} is invalid: the last axis must be "
+                     f"{action_size(config)} for action_mode={config.action_mode!r}")
+  if config.action_mode == "reactive":
+    targets = jnp.asarray(robot.STANDING_POSE) + config.reactive_scale * squash(config, action)
+    empty_obs = jnp.zeros(action.shape[:-1] + (0,), jnp.float32)
+    return robot.clip_targets(targets), tg_state, empty_obs
+  params = decode_tg_params(config, action)
+  tg_targets, new_state = tg_step(params, tg_state, dt, config)
+  residual = config.residual_scale * squash(config, action[..., NUM_TG_PARAMS:])
+  targets = robot.clip_targets(tg_targets + residual)
+  return targets, new_state, tg_observation(new_state)
+
+
+# ----------------------------------------------------------------------------
+# Default open-loop gait (walks the MJX Laikago; tests/test_pmtg.py measures it)
+
+# A trot with a short, fast swing: stance is r/(r+1) = 75% of a 3 Hz cycle, so
+# both diagonal pairs share the load around each touchdown. Chosen from a
+# sweep in MuJoCo C (f 2-4 Hz, I 0.2-0.6, h 0-0.6, r 0.5-4, trot and walk):
+# its neighbourhood (f 2.5-3, I 0.25-0.35, h 0.25-0.4, r 2.5-3.5) all walks
+# 2-5 m in 10 s with < 10 deg tilt in both physics presets, whereas r = 1
+# (equal swing and stance) and the r = 3 crawl mostly fall or walk backwards.
+OPEN_LOOP_CONFIG = PMTGConfig(gait="trot")
+OPEN_LOOP_PARAMS = dict(frequency=3.0, intensity=0.3, walking_height=0.32,
+                        swing_stance_ratio=3.0)
+
+
+# ----------------------------------------------------------------------------
+# Plot: joint targets and foot heights over two cycles for each gait
+
+
+def tg_rollout(config: PMTGConfig, params: TGParams, num_steps: int, dt: float,
+               phase0: float = 0.0) -> tuple[jax.Array, jax.Array]:
+  """Open-loop TG trajectory: (targets (T, 12), main phase (T,)) via lax.scan."""
+  def body(state, _):
+    targets, state = tg_step(params, state, dt, config)
+    return state, (targets, state.phase)
+  _, (targets, phases) = jax.lax.scan(body, initial_tg_state(phase0), None, length=num_steps)
+  return targets, phases
+
+
+def plot_gaits(path: str, params: TGParams, gaits=GAITS, cycles: float = 2.0,
+               dt: float = 0.01, base: Optional[PMTGConfig] = None) -> None:
+  """One column per gait: hip/knee targets and foot lift (sagittal FK)."""
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  base = base or PMTGConfig()
+  num_steps = int(round(cycles / float(params.frequency) / dt))
+  t = np.arange(1, num_steps + 1) * dt
+  colors = dict(FR="tab:red", FL="tab:blue", RR="tab:orange", RL="tab:cyan")
+  fig, axes = plt.subplots(3, len(gaits), figsize=(4.2 * len(gaits), 8.5), sharex=True,
+                           squeeze=False)
+  for col, gait in enumerate(gaits):
+    config = dataclasses.replace(base, gait=gait)
+    targets, _ = tg_rollout(config, params, num_steps, dt)
+    targets = np.asarray(targets)
+    _, z = foot_in_hip_frame(jnp.asarray(targets))
+    z = np.asarray(z)
+    lift = z - z.min(axis=0, keepdims=True)  # above the lowest point of each toe's path
+    for leg_i, leg in enumerate(robot.LEGS):
+      axes[0, col].plot(t, targets[:, 3 * leg_i + 1], color=colors[leg], label=leg)
+      axes[1, col].plot(t, targets[:, 3 * leg_i + 2], color=colors[leg], label=leg)
+      axes[2, col].plot(t, 100 * lift[:, leg_i], color=colors[leg], label=leg)
+    axes[0, col].set_title(f"{gait} (offsets FR,FL,RR,RL = {GAIT_OFFSETS[gait]})", fontsize=9)
+    axes[2, col].set_xlabel("time [s]")
+  axes[0, 0].set_ylabel("hip target [rad]")
+  axes[1, 0].set_ylabel("knee target [rad]")
+  axes[2, 0].set_ylabel("foot lift, sagittal FK [cm]")
+  axes[0, 0].legend(fontsize=8, ncol=4, loc="upper right")
+  fig.suptitle(
+      f"PMTG open loop: f={float(params.frequency):g} Hz, I={float(params.intensity):g}, "
+      f"h={float(params.walking_height):g} rad, r={float(params.swing_stance_ratio):g} "
+      f"(stance {float(stance_fraction(params.swing_stance_ratio)):.0%} of a cycle), dt={dt:g} s")
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def main(argv=None) -> None:
+  p = argparse.ArgumentParser(
+      prog="python -m mjx_loco.pmtg",
+      description="Plot PMTG joint-target and foot-height traces for each gait.")
+  p.add_argument("--plot", required=True, metavar="PNG", help="output image path")
+  p.add_argument("--gaits", nargs="+", default=list(GAITS), choices=GAITS,
+                 help="gaits to plot, one column each (default: all)")
+  d = OPEN_LOOP_PARAMS
+  p.add_argument("--frequency", type=float, default=d["frequency"], help="gait frequency, Hz")
+  p.add_argument("--intensity", type=float, default=d["intensity"],
+                 help="intensity I (stride and lift scale)")
+  p.add_argument("--walking-height", type=float, default=d["walking_height"],
+                 help="walking height h, rad of leg extension")
+  p.add_argument("--swing-stance-ratio", type=float, default=d["swing_stance_ratio"],
+                 help="swing speed / stance speed r (stance lasts r/(r+1) of a cycle)")
+  p.add_argument("--cycles", type=float, default=2.0, help="gait cycles to plot")
+  p.add_argument("--dt", type=float, default=0.01, help="TG step (policy control dt), s")
+  args = p.parse_args(argv)
+  config = PMTGConfig()
+  params = make_tg_params(config, frequency=args.frequency, intensity=args.intensity,
+                          walking_height=args.walking_height,
+                          swing_stance_ratio=args.swing_stance_ratio)
+  plot_gaits(args.plot, params, tuple(args.gaits), args.cycles, args.dt, config)
+  print(f"wrote {args.plot}")
+
+
+if __name__ == "__main__":
+  main()
