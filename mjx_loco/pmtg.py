@@ -314,6 +314,19 @@ def tg_step(params: TGParams, state: TGState, dt: float,
   return targets, TGState(phase=phase)
 
 
+def tg_neutral_pose(walking_height=0.32) -> jax.Array:
+  """Joint targets of the TG at zero intensity (feet under the hips).
+
+  Not exactly robot.STANDING_POSE (hip 0.625 vs 0.67 at h = 0.32: the
+  standing pose's feet are 1.8 cm behind the hips). An environment that
+  resets into this pose avoids the few seconds of rocking that the step
+  from STANDING_POSE to the TG's neutral leg causes at low intensity.
+  """
+  h = jnp.asarray(walking_height, jnp.float32)
+  zeros = jnp.zeros(h.shape + (4,), jnp.float32)
+  return robot.clip_targets(leg_space_to_joints(zeros, zeros + h[..., None]))
+
+
 def tg_observation(state: TGState) -> jax.Array:
   """The paper's s_TG: [(cos phi + 1) / 2, (sin phi + 1) / 2], shape (..., 2)."""
   return jnp.stack([(jnp.cos(state.phase) + 1.0) / 2.0,
@@ -412,11 +425,13 @@ def action_to_targets(config: PMTGConfig, action: jax.Array, tg_state: TGState,
 # Default open-loop gait (walks the MJX Laikago; tests/test_pmtg.py measures it)
 
 # A trot with a short, fast swing: stance is r/(r+1) = 75% of a 3 Hz cycle, so
-# both diagonal pairs share the load around each touchdown. Chosen from a
-# sweep in MuJoCo C (f 2-4 Hz, I 0.2-0.6, h 0-0.6, r 0.5-4, trot and walk):
-# its neighbourhood (f 2.5-3, I 0.25-0.35, h 0.25-0.4, r 2.5-3.5) all walks
-# 2-5 m in 10 s with < 10 deg tilt in both physics presets, whereas r = 1
-# (equal swing and stance) and the r = 3 crawl mostly fall or walk backwards.
+# both diagonal pairs share the load around each touchdown. Chosen from
+# sweeps in MuJoCo C (10 s, flat ground; f 1-4.5 Hz, I 0.1-0.6, h -0.2-0.6,
+# r 0.5-4; trot and walk): its whole neighbourhood (f 2.5-3, I 0.25-0.35,
+# h 0.25-0.4, r 2.5-3.5) walks 2-5 m with < 10 deg tilt in both physics
+# presets. A symmetric trot (r = 1) mostly walks backwards or falls (the
+# swing feet drag), and the walk gait (a crawl) covers < 1 m at I = 0.2 and
+# mostly tips over at I >= 0.4 (the CoM sits on the support diagonal).
 OPEN_LOOP_CONFIG = PMTGConfig(gait="trot")
 OPEN_LOOP_PARAMS = dict(frequency=3.0, intensity=0.3, walking_height=0.32,
                         swing_stance_ratio=3.0)
@@ -446,7 +461,11 @@ def plot_gaits(path: str, params: TGParams, gaits=GAITS, cycles: float = 2.0,
   base = base or PMTGConfig()
   num_steps = int(round(cycles / float(params.frequency) / dt))
   t = np.arange(1, num_steps + 1) * dt
-  colors = dict(FR="tab:red", FL="tab:blue", RR="tab:orange", RL="tab:cyan")
+  # Legs that move together overlap exactly: width and dash keep both visible.
+  styles = dict(FR=dict(color="tab:red", ls="-", lw=3.2),
+                FL=dict(color="tab:blue", ls="--", lw=2.4),
+                RR=dict(color="tab:orange", ls="-", lw=1.4),
+                RL=dict(color="black", ls=":", lw=1.6))
   fig, axes = plt.subplots(3, len(gaits), figsize=(4.2 * len(gaits), 8.5), sharex=True,
                            squeeze=False)
   for col, gait in enumerate(gaits):
@@ -457,14 +476,14 @@ def plot_gaits(path: str, params: TGParams, gaits=GAITS, cycles: float = 2.0,
     z = np.asarray(z)
     lift = z - z.min(axis=0, keepdims=True)  # above the lowest point of each toe's path
     for leg_i, leg in enumerate(robot.LEGS):
-      axes[0, col].plot(t, targets[:, 3 * leg_i + 1], color=colors[leg], label=leg)
-      axes[1, col].plot(t, targets[:, 3 * leg_i + 2], color=colors[leg], label=leg)
-      axes[2, col].plot(t, 100 * lift[:, leg_i], color=colors[leg], label=leg)
+      axes[0, col].plot(t, targets[:, 3 * leg_i + 1], label=leg, **styles[leg])
+      axes[1, col].plot(t, targets[:, 3 * leg_i + 2], label=leg, **styles[leg])
+      axes[2, col].plot(t, 100 * lift[:, leg_i], label=leg, **styles[leg])
     axes[0, col].set_title(f"{gait} (offsets FR,FL,RR,RL = {GAIT_OFFSETS[gait]})", fontsize=9)
     axes[2, col].set_xlabel("time [s]")
   axes[0, 0].set_ylabel("hip target [rad]")
   axes[1, 0].set_ylabel("knee target [rad]")
-  axes[2, 0].set_ylabel("foot lift, sagittal FK [cm]")
+  axes[2, 0].set_ylabel("toe height above its lowest point [cm]\n(sagittal FK of the targets)")
   axes[0, 0].legend(fontsize=8, ncol=4, loc="upper right")
   fig.suptitle(
       f"PMTG open loop: f={float(params.frequency):g} Hz, I={float(params.intensity):g}, "

@@ -195,6 +195,11 @@ def test_zero_intensity_is_the_standing_leg():
   np.testing.assert_allclose(per_leg[:, 2], -math.pi / 2 + 0.32, atol=1e-6)
   # Within a few degrees of robot.STANDING_POSE (same height, foot under the hip).
   np.testing.assert_allclose(targets[0], robot.STANDING_POSE, atol=0.05)
+  np.testing.assert_allclose(np.asarray(pmtg.tg_neutral_pose(0.32)), targets[0], atol=1e-6)
+  batch = pmtg.tg_neutral_pose(jnp.array([0.1, 0.5]))
+  assert batch.shape == (2, 12)
+  np.testing.assert_allclose(np.asarray(batch[:, 2]), -math.pi / 2 + np.array([0.1, 0.5]),
+                             atol=1e-6)
 
 
 # ----------------------------------------------------------------------------
