@@ -49,11 +49,17 @@ The trajectory generator (bullet3's ``tg_simple.py`` / ``controller_simple.py``)
   ``swing = I (center_swing + swing_amplitude cos phi)``,
   ``extend = h + I A(phi) sin phi``, ``A = lift_amplitude`` in swing and
   ``stance_amplitude`` in stance. sin phi < 0 in swing, so the leg shortens.
+* The observed phase (``tg_observation``) is the integrator's, i.e. the
+  phase of FL, whose offset is 0 in every gait. The TG leaves abduction at 0;
+  only the residuals move it.
 * Laikago mapping (SDK convention, measured on our model): ``abduction = 0``,
   ``hip = pi/4 - swing - extend/2``, ``knee = -pi/2 + extend``. With this
   mapping ``swing`` is exactly the angle of the hip-to-toe line from vertical
   (positive = foot forward) and the hip-to-toe distance is
   ``2 L cos(pi/4 - extend/2)`` (L = 0.25 m thigh = calf), see ``foot_in_hip_frame``.
+
+Open loop, ``OPEN_LOOP_PARAMS`` (trot, f = 3 Hz, I = 0.3, h = 0.32, r = 3)
+walk the MJX Laikago ~4.5 m in 10 s on flat ground (tests/test_pmtg.py).
 """
 
 from __future__ import annotations
