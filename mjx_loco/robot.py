@@ -228,7 +228,7 @@ def standing_qpos(x=0.0, y=0.0, z=0.45, yaw=0.0, pose=STANDING_POSE) -> jax.Arra
   return jnp.concatenate([jnp.array([x, y, z]), quat, jnp.asarray(pose)]).astype(jnp.float32)
 
 
-NOMINAL_HEIGHT = 0.43  # trunk origin above flat ground when standing (measured, README)
+NOMINAL_HEIGHT = 0.42  # trunk origin above flat ground when standing (0.4225 measured on flat)
 
 
 # ----------------------------------------------------------------------------

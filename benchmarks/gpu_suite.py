@@ -1,0 +1,206 @@
+"""Everything the issues ask of the GPU, measured in one device command.
+
+    python benchmarks/gpu_suite.py --out benchmarks/results/gpu_suite.json [--peers .peers]
+    python benchmarks/gpu_suite.py --quick          # toy sizes, runs on CPU (CI smoke)
+
+Sections (each a key of the JSON report, also printed as one JSON line each):
+  physics   batched PD physics steps/s on per-env heightfields for each
+            preset and size, compile time, peak device memory per env; a
+            "matched" row at the peer's solver settings; shin-collision cost.
+  terrain   terrain generation cost (benchmarks/gpu_terrain.py), when present.
+  lidar     heightfield ray casting cost (benchmarks/gpu_lidar.py), when present.
+  peers     MuJoCo Playground's Go1 envs measured in the same call, from a
+            copy of ../shared/tools/peers (run as a subprocess).
+Physics steps/s counts one environment advancing one physics step; simulated
+seconds per second is physics steps/s times the physics timestep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from mjx_loco import robot  # noqa: E402
+from mjx_loco.heightfield import GridConfig, encode  # noqa: E402
+
+
+def _peak_bytes():
+  try:
+    stats = jax.devices()[0].memory_stats() or {}
+  except Exception:  # CPU backends may not report
+    stats = {}
+  return stats.get("peak_bytes_in_use")
+
+
+def _terrains(key, grid, n):
+  def one(k):
+    h = jax.random.uniform(k, grid.shape, minval=-0.05, maxval=0.05)
+    return jax.scipy.signal.convolve2d(h, jnp.ones((3, 3)) / 9.0, mode="same")
+  return jax.jit(jax.vmap(one))(jax.random.split(key, n))
+
+
+def physics_throughput(grid, physics, num_envs, policy_steps, label):
+  """Steps ``num_envs`` robots for ``policy_steps`` policy steps, twice (compile, run)."""
+  mx = robot.put_model(robot.build_model(grid, physics))
+  heights = _terrains(jax.random.PRNGKey(0), grid, num_envs)
+  hdata = encode(grid, heights)
+  qpos = jnp.tile(robot.standing_qpos(z=robot.NOMINAL_HEIGHT + 0.06), (num_envs, 1))
+  data = jax.jit(jax.vmap(lambda h, q: robot.reset_data(mx, h, q)))(hdata, qpos)
+  stand = jnp.asarray(robot.STANDING_POSE)
+
+  @jax.jit
+  def run(d, key):
+    def body(carry, _):
+      d, k = carry
+      k, sub = jax.random.split(k)
+      tgt = stand + 0.2 * jax.random.uniform(sub, (num_envs, 12), minval=-1, maxval=1)
+      d = jax.vmap(lambda dd, hh, tt: robot.physics_step(mx, dd, hh, tt, physics))(d, hdata, tgt)
+      return (d, k), ()
+    (d, _), _ = jax.lax.scan(body, (d, key), (), length=policy_steps)
+    return d
+
+  t0 = time.perf_counter()
+  d = run(data, jax.random.PRNGKey(1))
+  jax.block_until_ready(d.qpos)
+  compile_s = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  d = run(d, jax.random.PRNGKey(2))
+  jax.block_until_ready(d.qpos)
+  dt = time.perf_counter() - t0
+  env_sps = num_envs * policy_steps / dt
+  phys_sps = env_sps * physics.action_repeat
+  peak = _peak_bytes()
+  finite = bool(jnp.all(jax.vmap(robot.is_finite)(d)))
+  return dict(label=label, num_envs=num_envs, physics_dt=physics.physics_dt,
+              action_repeat=physics.action_repeat, iterations=physics.iterations,
+              ls_iterations=physics.ls_iterations, shin_collision=physics.shin_collision,
+              grid=f"{grid.nrow}x{grid.ncol}@{grid.cell}", policy_steps=policy_steps,
+              env_steps_per_s=round(env_sps), physics_steps_per_s=round(phys_sps),
+              sim_seconds_per_s=round(phys_sps * physics.physics_dt, 1),
+              compile_plus_first_run_s=round(compile_s, 1), run_s=round(dt, 3),
+              peak_bytes=peak, peak_bytes_per_env=(round(peak / num_envs) if peak else None),
+              finite=finite)
+
+
+def run_physics(report, quick, sizes):
+  grid = GridConfig(size_x=4.0, size_y=4.0) if quick else GridConfig()
+  steps = 5 if quick else 50
+  rows = []
+  variants = [("paper", robot.physics_preset("paper")), ("fast", robot.physics_preset("fast"))]
+  for label, physics in variants:
+    for n in sizes:
+      rows.append(physics_throughput(grid, physics, n, steps, label))
+      print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
+  mid = sizes[len(sizes) // 2]
+  extra = [("paper+shin_collision", robot.physics_preset("paper", shin_collision=True)),
+           # Playground Go1 rough terrain: sim 0.004 s, ctrl 0.02 s; solver
+           # iterations as its MJCF sets them (recorded from the peer below).
+           ("matched_playground_dt", robot.physics_preset(
+               "paper", physics_dt=0.004, action_repeat=5))]
+  for label, physics in extra:
+    rows.append(physics_throughput(grid, physics, mid, steps, label))
+    print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
+  report["physics"] = rows
+
+
+def run_optional(report, quick, module, key):
+  try:
+    mod = importlib.import_module(module)
+  except ImportError as e:
+    report[key] = {"skipped": f"{module} not importable: {e}"}
+    return
+  t0 = time.perf_counter()
+  sub = {}
+  mod.run(sub, quick)
+  sub["section_wall_s"] = round(time.perf_counter() - t0, 1)
+  report[key] = sub
+  print(json.dumps(dict(kind=key, **{k: v for k, v in sub.items()
+                                      if isinstance(v, (int, float, str, bool))})), flush=True)
+
+
+def run_peers(report, peers_dir, sizes):
+  script = os.path.join(peers_dir, "playground_bench.py")
+  if not os.path.exists(script):
+    report["peers"] = {"skipped": f"{script} missing"}
+    return
+  out = []
+  for name in ("Go1JoystickRoughTerrain", "Go1JoystickFlatTerrain"):
+    cmd = [sys.executable, script, "env", name, ",".join(map(str, sizes))]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    for line in proc.stdout.splitlines():
+      if line.startswith("{"):
+        out.append(json.loads(line))
+        print(line, flush=True)
+    if proc.returncode != 0:
+      out.append({"env": name, "error": proc.stderr[-2000:]})
+  # The peer's solver settings, for the matched comparison.
+  probe = subprocess.run([sys.executable, "-c", (
+      "import sys; sys.path.insert(0, %r); import playground_bench; "
+      "from mujoco_playground import registry; "
+      "e = registry.load('Go1JoystickRoughTerrain'); o = e.mj_model.opt; "
+      "print(dict(timestep=o.timestep, iterations=o.iterations, ls_iterations=o.ls_iterations, "
+      "solver=int(o.solver), cone=int(o.cone), ngeom=e.mj_model.ngeom))") % peers_dir],
+      capture_output=True, text=True, timeout=600)
+  report["peers"] = {"env": out, "go1_rough_options": proc_tail(probe)}
+
+
+def proc_tail(proc):
+  return (proc.stdout.strip().splitlines() or [""])[-1] if proc.returncode == 0 else proc.stderr[-1000:]
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("--quick", action="store_true", help="toy sizes (CPU smoke test)")
+  p.add_argument("--sizes", default=None, help="comma-separated env counts (default 1024,4096,8192,16384)")
+  p.add_argument("--sections", default="physics,terrain,lidar,peers",
+                 help="which sections to run, comma-separated")
+  p.add_argument("--peers", default=os.path.join(os.path.dirname(HERE), ".peers"),
+                 help="folder holding a copy of ../shared/tools/peers")
+  p.add_argument("--out", default=None, help="write the JSON report here")
+  args = p.parse_args(argv)
+  sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
+      [2, 4] if args.quick else [1024, 4096, 8192, 16384])
+  sections = args.sections.split(",")
+  report = dict(device=str(jax.devices()[0]), jax=jax.__version__,
+                date=time.strftime("%Y-%m-%d %H:%M:%S"), quick=args.quick, sizes=sizes,
+                git=_git_rev(), command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
+  print(json.dumps({k: report[k] for k in ("device", "jax", "date", "git")}), flush=True)
+  if "physics" in sections:
+    run_physics(report, args.quick, sizes)
+  if "terrain" in sections:
+    run_optional(report, args.quick, "gpu_terrain", "terrain")
+  if "lidar" in sections:
+    run_optional(report, args.quick, "gpu_lidar", "lidar")
+  if "peers" in sections and not args.quick:
+    run_peers(report, args.peers, [s for s in sizes if s >= 4096] or sizes)
+  if args.out:
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
+      json.dump(report, f, indent=1)
+  return report
+
+
+def _git_rev():
+  if os.environ.get("MJX_LOCO_REV"):  # the device copy of the tree may carry no .git
+    return os.environ["MJX_LOCO_REV"]
+  try:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                          cwd=os.path.dirname(HERE)).stdout.strip() or None
+  except OSError:
+    return None
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,20 @@
+"""The GPU benchmark script runs end to end at toy size on CPU (CI smoke test)."""
+
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
+
+import gpu_suite  # noqa: E402
+
+
+def test_gpu_suite_quick_physics(tmp_path):
+  out = tmp_path / "suite.json"
+  report = gpu_suite.main(["--quick", "--sections", "physics", "--sizes", "2", "--out", str(out)])
+  rows = report["physics"]
+  labels = {r["label"] for r in rows}
+  assert {"paper", "fast", "paper+shin_collision", "matched_playground_dt"} <= labels
+  for r in rows:
+    assert r["finite"] and r["physics_steps_per_s"] > 0 and r["num_envs"] == 2
+  assert json.loads(out.read_text())["physics"] == rows
