@@ -123,7 +123,10 @@ def run_optional(report, quick, module, key):
     return
   t0 = time.perf_counter()
   sub = {}
-  mod.run(sub, quick)
+  try:
+    mod.run(sub, quick)
+  except Exception as e:  # one broken section must not lose the others' figures
+    sub["error"] = repr(e)[-2000:]
   sub["section_wall_s"] = round(time.perf_counter() - t0, 1)
   report[key] = sub
   print(json.dumps(dict(kind=key, **{k: v for k, v in sub.items()
@@ -164,7 +167,7 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--quick", action="store_true", help="toy sizes (CPU smoke test)")
   p.add_argument("--sizes", default=None, help="comma-separated env counts (default 1024,4096,8192,16384)")
-  p.add_argument("--sections", default="physics,terrain,lidar,peers",
+  p.add_argument("--sections", default="physics,terrain,lidar,env,peers",
                  help="which sections to run, comma-separated")
   p.add_argument("--peers", default=os.path.join(os.path.dirname(HERE), ".peers"),
                  help="folder holding a copy of ../shared/tools/peers")
@@ -183,6 +186,8 @@ def main(argv=None):
     run_optional(report, args.quick, "gpu_terrain", "terrain")
   if "lidar" in sections:
     run_optional(report, args.quick, "gpu_lidar", "lidar")
+  if "env" in sections:
+    run_optional(report, args.quick, "gpu_env", "env")
   if "peers" in sections and not args.quick:
     run_peers(report, args.peers, [s for s in sizes if s >= 4096] or sizes)
   if args.out:
