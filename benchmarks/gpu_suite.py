@@ -133,13 +133,13 @@ def run_optional(report, quick, module, key):
                                       if isinstance(v, (int, float, str, bool))})), flush=True)
 
 
-def run_peers(report, peers_dir, sizes):
+def run_peers(report, peers_dir, sizes, names):
   script = os.path.join(peers_dir, "playground_bench.py")
   if not os.path.exists(script):
     report["peers"] = {"skipped": f"{script} missing"}
     return
   out = []
-  for name in ("Go1JoystickRoughTerrain", "Go1JoystickFlatTerrain"):
+  for name in names:
     cmd = [sys.executable, script, "env", name, ",".join(map(str, sizes))]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     for line in proc.stdout.splitlines():
@@ -171,6 +171,9 @@ def main(argv=None):
                  help="which sections to run, comma-separated")
   p.add_argument("--peers", default=os.path.join(os.path.dirname(HERE), ".peers"),
                  help="folder holding a copy of ../shared/tools/peers")
+  p.add_argument("--peer-sizes", default=None, help="env counts for the peers (default: sizes >= 4096)")
+  p.add_argument("--peer-envs", default="Go1JoystickRoughTerrain,Go1JoystickFlatTerrain",
+                 help="Playground envs to measure beside ours")
   p.add_argument("--out", default=None, help="write the JSON report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
@@ -189,7 +192,9 @@ def main(argv=None):
   if "env" in sections:
     run_optional(report, args.quick, "gpu_env", "env")
   if "peers" in sections and not args.quick:
-    run_peers(report, args.peers, [s for s in sizes if s >= 4096] or sizes)
+    peer_sizes = ([int(s) for s in args.peer_sizes.split(",")] if args.peer_sizes
+                  else [s for s in sizes if s >= 4096] or sizes)
+    run_peers(report, args.peers, peer_sizes, args.peer_envs.split(","))
   if args.out:
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
