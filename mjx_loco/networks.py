@@ -1,0 +1,161 @@
+"""The paper's visual-locomotion architecture as a Brax PPO network factory.
+
+    obs['lidar']   --> MLP(32, 16, 4), ReLU --\
+    obs['proprio'] --> MLP(32, 16, 4), ReLU ---+--> concat(+ obs['target']) --> head
+                                               /
+    policy head: MLP(256, 128) -> Gaussian parameters (Brax NormalTanhDistribution)
+    value  head: MLP(512, 256) -> V(s)  (own encoders; optionally obs['privileged'])
+
+Policy and value networks have separate parameters (as in Brax PPO). The
+blind variant (``use_lidar=False``) has no LiDAR encoder at all and never
+reads ``obs['lidar']``: the paper's no-LiDAR ablation.
+
+**Normalisation.** Brax's running observation normaliser is applied only to
+``NORMALIZED_KEYS`` (proprioception, target and privileged inputs). The
+LiDAR scan bypasses it: it is already in [0, 1], and many of its rays read
+near-constant max range, whose tiny running std would blow them up. The
+training loop initialises and updates the normaliser on
+``normalized_subset(obs)`` only; the networks apply it to that subset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+from brax.training import distribution
+from brax.training import networks as brax_networks
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import networks as ppo_networks
+from flax import linen
+
+LIDAR_KEY = "lidar"
+PROPRIO_KEY = "proprio"
+TARGET_KEY = "target"
+PRIVILEGED_KEY = "privileged"
+NORMALIZED_KEYS = (PROPRIO_KEY, TARGET_KEY, PRIVILEGED_KEY)
+
+
+def _sizes(name, value):
+  if not (isinstance(value, tuple) and value and all(isinstance(v, int) and v > 0 for v in value)):
+    raise ValueError(f"{name}={value!r} is invalid: accepted is a non-empty tuple of positive ints")
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig:
+  """Layer sizes (the paper's by default) and variants."""
+
+  encoder_sizes: tuple = (32, 16, 4)
+  policy_sizes: tuple = (256, 128)
+  value_sizes: tuple = (512, 256)
+  use_lidar: bool = True
+  critic_privileged: bool = False  # value net also reads obs['privileged']
+  init_noise_std: float = 1.0
+
+  def __post_init__(self):
+    _sizes("encoder_sizes", self.encoder_sizes)
+    _sizes("policy_sizes", self.policy_sizes)
+    _sizes("value_sizes", self.value_sizes)
+    if not self.init_noise_std > 0:
+      raise ValueError(f"init_noise_std={self.init_noise_std!r} is invalid: accepted range is (0, inf)")
+
+
+def normalized_subset(obs: Mapping[str, jax.Array]) -> dict:
+  """The observation entries that go through the running normaliser."""
+  return {k: obs[k] for k in NORMALIZED_KEYS if k in obs}
+
+
+class VisualLocomotionNet(linen.Module):
+  """Two encoders, concatenation with the target, an MLP head."""
+
+  output_size: int
+  encoder_sizes: Sequence[int]
+  head_sizes: Sequence[int]
+  use_lidar: bool
+  use_privileged: bool = False
+
+  @linen.compact
+  def __call__(self, obs, return_features: bool = False):
+    """Head output; with ``return_features``, (lidar features or None, proprio features)."""
+    enc = lambda name: brax_networks.MLP(layer_sizes=list(self.encoder_sizes),
+                                         activation=linen.relu, activate_final=True, name=name)
+    parts = []
+    lidar_feat = None
+    if self.use_lidar:
+      lidar_feat = enc("lidar_encoder")(obs[LIDAR_KEY])
+      parts.append(lidar_feat)
+    proprio_feat = enc("proprio_encoder")(obs[PROPRIO_KEY])
+    parts += [proprio_feat, obs[TARGET_KEY]]
+    if self.use_privileged:
+      parts.append(obs[PRIVILEGED_KEY])
+    if return_features:
+      return lidar_feat, proprio_feat
+    x = jnp.concatenate(parts, axis=-1)
+    return brax_networks.MLP(layer_sizes=list(self.head_sizes) + [self.output_size],
+                             activation=linen.relu, name="head")(x)
+
+
+def _preprocess(obs, processor_params, preprocess_observations_fn):
+  obs = dict(obs)
+  obs.update(preprocess_observations_fn(normalized_subset(obs), processor_params))
+  return obs
+
+
+def _feedforward(module: VisualLocomotionNet, observation_size, preprocess_observations_fn,
+                 param_transform=None):
+  dummy = {k: jnp.zeros((1,) + tuple(v)) for k, v in observation_size.items()}
+
+  def init(key):
+    return module.init(key, dummy)
+
+  def apply(processor_params, params, obs):
+    obs = _preprocess(obs, processor_params, preprocess_observations_fn)
+    out = module.apply(params, obs)
+    return out if param_transform is None else param_transform(out)
+
+  return brax_networks.FeedForwardNetwork(init=init, apply=apply)
+
+
+def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
+                      preprocess_observations_fn=brax_networks.types.identity_observation_preprocessor,
+                      config: NetworkConfig = NetworkConfig()) -> ppo_networks.PPONetworks:
+  """Brax ``PPONetworks`` with the paper's architecture (a ``network_factory``)."""
+  for key in (PROPRIO_KEY, TARGET_KEY) + ((LIDAR_KEY,) if config.use_lidar else ()):
+    if key not in observation_size:
+      raise ValueError(f"observation_size lacks {key!r}: it has {sorted(observation_size)}")
+  dist = distribution.NormalTanhDistribution(event_size=action_size)
+  policy = VisualLocomotionNet(output_size=dist.param_size, encoder_sizes=config.encoder_sizes,
+                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar)
+  value = VisualLocomotionNet(output_size=1, encoder_sizes=config.encoder_sizes,
+                              head_sizes=config.value_sizes, use_lidar=config.use_lidar,
+                              use_privileged=config.critic_privileged)
+  # Initial exploration noise: NormalTanhDistribution's scale is
+  # softplus(raw) + 0.001; shift the raw scale so softplus gives init_noise_std.
+  shift = float(jnp.log(jnp.expm1(jnp.asarray(config.init_noise_std))))
+
+  def policy_params_transform(out):
+    loc, raw_scale = jnp.split(out, 2, axis=-1)
+    return jnp.concatenate([loc, raw_scale + shift], axis=-1)
+
+  return ppo_networks.PPONetworks(
+      policy_network=_feedforward(policy, observation_size, preprocess_observations_fn,
+                                  policy_params_transform),
+      value_network=_feedforward(value, observation_size, preprocess_observations_fn,
+                                 lambda v: jnp.squeeze(v, axis=-1)),
+      parametric_action_distribution=dist)
+
+
+def init_normalizer(observation_size: Mapping[str, tuple]):
+  """Running statistics over the normalised subset of the observation."""
+  return running_statistics.init_state(
+      {k: jax.ShapeDtypeStruct(tuple(v), jnp.float32)
+       for k, v in normalized_subset(observation_size).items()})
+
+
+def branch_features(config: NetworkConfig, observation_size, params, obs):
+  """Encoder outputs of the policy network (for tests and inspection)."""
+  module = VisualLocomotionNet(output_size=1, encoder_sizes=config.encoder_sizes,
+                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar)
+  return module.apply(params, obs, return_features=True)

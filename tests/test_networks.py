@@ -1,0 +1,90 @@
+"""The paper's architecture: sizes, branch routing, blind variant, normaliser bypass."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.training.acme import running_statistics
+
+from mjx_loco import networks
+
+OBS = {"lidar": (16 * 8,), "proprio": (16 + 3 + 12 + 2 + 2,), "target": (2,)}
+ACTION = 16
+
+
+def _obs(key, batch=3):
+  ks = jax.random.split(key, 3)
+  return {k: jax.random.uniform(kk, (batch,) + s) for kk, (k, s) in zip(ks, OBS.items())}
+
+
+def _kernels(params, module):
+  p = params["params"][module]
+  return [p[f"hidden_{i}"]["kernel"].shape for i in range(len(p))]
+
+
+@pytest.fixture(scope="module")
+def nets():
+  return networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize)
+
+
+def test_parameter_shapes_match_the_paper(nets):
+  key = jax.random.PRNGKey(0)
+  pp = nets.policy_network.init(key)
+  vp = nets.value_network.init(key)
+  assert _kernels(pp, "lidar_encoder") == [(128, 32), (32, 16), (16, 4)]
+  assert _kernels(pp, "proprio_encoder") == [(35, 32), (32, 16), (16, 4)]
+  assert _kernels(pp, "head") == [(4 + 4 + 2, 256), (256, 128), (128, 2 * ACTION)]
+  assert _kernels(vp, "head") == [(10, 512), (512, 256), (256, 1)]
+
+
+def test_changing_only_the_scan_changes_only_lidar_features(nets):
+  cfg = networks.NetworkConfig()
+  params = nets.policy_network.init(jax.random.PRNGKey(1))
+  obs = _obs(jax.random.PRNGKey(2))
+  obs2 = dict(obs, lidar=1.0 - obs["lidar"])
+  l1, p1 = networks.branch_features(cfg, OBS, params, obs)
+  l2, p2 = networks.branch_features(cfg, OBS, params, obs2)
+  np.testing.assert_array_equal(np.asarray(p1), np.asarray(p2))
+  assert not np.allclose(np.asarray(l1), np.asarray(l2))
+  norm = networks.init_normalizer(OBS)
+  out1 = nets.policy_network.apply(norm, params, obs)
+  out2 = nets.policy_network.apply(norm, params, obs2)
+  assert out1.shape == (3, 2 * ACTION) and not np.allclose(out1, out2)
+
+
+def test_blind_variant_ignores_the_scan():
+  cfg = networks.NetworkConfig(use_lidar=False)
+  nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
+  params = nets.policy_network.init(jax.random.PRNGKey(1))
+  assert "lidar_encoder" not in params["params"]
+  obs = _obs(jax.random.PRNGKey(3))
+  norm = networks.init_normalizer(OBS)
+  a = nets.policy_network.apply(norm, params, obs)
+  b = nets.policy_network.apply(norm, params, dict(obs, lidar=jnp.full_like(obs["lidar"], 7.0)))
+  np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_lidar_bypasses_the_running_normaliser(nets):
+  norm = networks.init_normalizer(OBS)
+  assert set(norm.mean) == {"proprio", "target"}
+  # statistics from data with a near-constant scan would divide it by ~0;
+  # the scan is not in the statistics at all, so outputs stay finite.
+  obs = _obs(jax.random.PRNGKey(4), batch=64)
+  obs["lidar"] = jnp.ones_like(obs["lidar"])
+  norm = running_statistics.update(norm, networks.normalized_subset(obs))
+  params = nets.policy_network.init(jax.random.PRNGKey(5))
+  out = nets.policy_network.apply(norm, params, dict(obs, lidar=obs["lidar"] - 1e-4))
+  assert np.all(np.isfinite(np.asarray(out)))
+
+
+def test_initial_noise_std_and_bad_config():
+  nets = networks.make_ppo_networks(OBS, ACTION, config=networks.NetworkConfig(init_noise_std=0.5))
+  params = nets.policy_network.init(jax.random.PRNGKey(0))
+  out = nets.policy_network.apply(None, params, _obs(jax.random.PRNGKey(1)))
+  scale = jax.nn.softplus(out[:, ACTION:]) + 0.001
+  # the last layer's raw output is small at init: scale ~ init_noise_std
+  assert abs(float(jnp.median(scale)) - 0.5) < 0.2
+  with pytest.raises(ValueError, match="encoder_sizes"):
+    networks.NetworkConfig(encoder_sizes=())
+  with pytest.raises(ValueError, match="lidar"):
+    networks.make_ppo_networks({"proprio": (3,), "target": (2,)}, 4)
