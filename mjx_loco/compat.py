@@ -32,3 +32,11 @@ def install() -> bool:
   except AttributeError:
     jax.device_put_replicated = device_put_replicated
     return True
+
+
+def shard(x, devices):
+  """Put leaves whose leading axis has one entry per device onto those devices
+  (the replacement for the removed ``jax.device_put_sharded``)."""
+  devices = list(devices)
+  sharding = NamedSharding(Mesh(np.array(devices), ("d",)), PartitionSpec("d"))
+  return jax.tree_util.tree_map(lambda a: jax.device_put(jnp.asarray(a), sharding), x)

@@ -1,0 +1,224 @@
+"""PPO training loop built from Brax's pieces, with an outer loop we own.
+
+Brax's ``ppo.train`` hides its loop and restores only parameters and the
+normaliser. This module keeps Brax's math -- its networks
+(``mjx_loco.networks``), ``compute_ppo_loss`` (PPO clipped loss with GAE),
+``acting.generate_unroll``, ``gradients.loss_and_pgrad`` and
+``running_statistics`` -- and owns the outer loop, so that:
+
+* one iteration (unroll + normaliser update + SGD epochs) is one pmapped,
+  jitted function over all local devices (data parallel, grads pmean-ed);
+* the whole training state (parameters, normaliser, optimiser state, step,
+  RNG, environment state) is a pytree a checkpoint can hold and resume;
+* the environment's own auto-reset (a fresh task per finished episode) runs
+  inside the unroll.
+
+Layout of the per-iteration batch: every device holds ``num_envs / devices``
+environments; an iteration unrolls each of them for ``unroll_length`` policy
+steps and splits the (envs x time) batch by environment into
+``num_minibatches`` minibatches, for ``num_updates_per_batch`` epochs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable, Mapping, Tuple
+
+import flax
+import jax
+import jax.numpy as jnp
+import optax
+from brax.training import acting, gradients
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import losses as ppo_losses
+from brax.training.agents.ppo import networks as ppo_networks
+
+from mjx_loco import compat, networks
+
+AXIS = "devices"
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+  """PPO hyper-parameters, sized for 100 Hz control by default."""
+
+  num_envs: int = 8
+  unroll_length: int = 20
+  num_minibatches: int = 4
+  num_updates_per_batch: int = 4
+  learning_rate: float = 3e-4
+  entropy_cost: float = 1e-3
+  discounting: float = 0.99  # 100 Hz: a 1 s horizon is 0.99^100 = 0.37
+  gae_lambda: float = 0.95
+  clipping_epsilon: float = 0.2
+  reward_scaling: float = 1.0
+  max_grad_norm: float = 1.0
+  normalize_advantage: bool = True
+  vf_loss_coefficient: float = 0.5
+
+  def __post_init__(self):
+    for name in ("num_envs", "unroll_length", "num_minibatches", "num_updates_per_batch"):
+      v = getattr(self, name)
+      if not (isinstance(v, int) and v >= 1):
+        raise ValueError(f"{name}={v!r} is invalid: accepted range is [1, inf)")
+    if self.num_envs % self.num_minibatches:
+      raise ValueError(f"num_minibatches={self.num_minibatches} is invalid: it must divide "
+                       f"num_envs={self.num_envs} (minibatches split the environments)")
+    for name in ("discounting", "gae_lambda"):
+      v = getattr(self, name)
+      if not 0.0 < v <= 1.0:
+        raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, 1]")
+    for name in ("learning_rate", "clipping_epsilon", "reward_scaling", "max_grad_norm"):
+      v = getattr(self, name)
+      if not v > 0:
+        raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, inf)")
+    if self.entropy_cost < 0:
+      raise ValueError(f"entropy_cost={self.entropy_cost!r} is invalid: accepted range is [0, inf)")
+
+  @property
+  def steps_per_iteration(self) -> int:
+    return self.num_envs * self.unroll_length
+
+
+@flax.struct.dataclass
+class TrainingState:
+  params: ppo_losses.PPONetworkParams
+  normalizer: running_statistics.RunningStatisticsState
+  optimizer_state: optax.OptState
+  env_steps: jax.Array
+  key: jax.Array
+
+
+def make_optimizer(cfg: PPOConfig):
+  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+
+
+class Trainer:
+  """Compiled pieces of PPO for one environment and one config.
+
+  ``env`` is a *wrapped* batched training env (its reset takes a batch of
+  keys, and its states carry ``info['truncation']``).
+  """
+
+  def __init__(self, env, cfg: PPOConfig, net_cfg: networks.NetworkConfig,
+               observation_size: Mapping[str, tuple], action_size: int,
+               extra_fields: Tuple[str, ...] = ("truncation",)):
+    compat.install()
+    self.env, self.cfg, self.net_cfg = env, cfg, net_cfg
+    self.devices = jax.local_devices()
+    self.num_devices = len(self.devices)
+    if cfg.num_envs % self.num_devices:
+      raise ValueError(f"num_envs={cfg.num_envs} is invalid: it must be a multiple of the "
+                       f"{self.num_devices} local devices")
+    if (cfg.num_envs // self.num_devices) % cfg.num_minibatches:
+      raise ValueError(f"num_minibatches={cfg.num_minibatches} is invalid: it must divide the "
+                       f"{cfg.num_envs // self.num_devices} environments per device")
+    self.observation_size = observation_size
+    self.extra_fields = tuple(extra_fields)
+    self.network = networks.make_ppo_networks(observation_size, action_size,
+                                              running_statistics.normalize, net_cfg)
+    self.make_policy = ppo_networks.make_inference_fn(self.network)
+    self.optimizer = make_optimizer(cfg)
+    loss_fn = functools.partial(
+        ppo_losses.compute_ppo_loss, ppo_network=self.network, entropy_cost=cfg.entropy_cost,
+        discounting=cfg.discounting, reward_scaling=cfg.reward_scaling,
+        gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon,
+        normalize_advantage=cfg.normalize_advantage, vf_coefficient=cfg.vf_loss_coefficient)
+    self._loss_and_grad = gradients.loss_and_pgrad(loss_fn, pmap_axis_name=AXIS, has_aux=True)
+    self.iteration = jax.pmap(self._iteration, axis_name=AXIS, donate_argnums=(0, 1))
+    self.reset = jax.pmap(env.reset, axis_name=AXIS)
+
+  # -- state ------------------------------------------------------------------
+
+  def init(self, seed: int):
+    """Replicated training state and sharded env state for ``seed``."""
+    key = jax.random.PRNGKey(seed)
+    key_policy, key_value, key_env, key_train = jax.random.split(key, 4)
+    params = ppo_losses.PPONetworkParams(
+        policy=self.network.policy_network.init(key_policy),
+        value=self.network.value_network.init(key_value))
+    state = TrainingState(params=params,
+                          normalizer=networks.init_normalizer(self.observation_size),
+                          optimizer_state=self.optimizer.init(params),
+                          env_steps=jnp.zeros((), jnp.int32),
+                          key=key_train)
+    # Replicated, the training key included: action noise is drawn per
+    # environment from (key, global env index), so results do not depend on
+    # how the environments are split over devices.
+    state = compat.device_put_replicated(state, self.devices)
+    env_keys = jax.random.split(key_env, self.cfg.num_envs).reshape(
+        (self.num_devices, -1, 2))
+    env_state = self.reset(env_keys)
+    return state, env_state
+
+  def policy_params(self, state: TrainingState):
+    """(normaliser, policy params) of device 0: what inference needs."""
+    first = jax.tree_util.tree_map(lambda x: x[0], state)
+    return (first.normalizer, first.params.policy)
+
+  # -- one iteration ------------------------------------------------------------
+
+  @staticmethod
+  def _per_env_policy(batch_policy):
+    """Brax's policy, with each environment's noise keyed by its global index."""
+    def policy(obs, key):
+      n = jax.tree_util.tree_leaves(obs)[0].shape[0]
+      ids = jax.lax.axis_index(AXIS) * n + jnp.arange(n)
+      keys = jax.vmap(jax.random.fold_in, in_axes=(None, 0))(key, ids)
+      return jax.vmap(batch_policy)(obs, keys)
+    return policy
+
+  def _iteration(self, state: TrainingState, env_state, _unused=None):
+    cfg = self.cfg
+    key, key_unroll, key_sgd = jax.random.split(state.key, 3)
+    policy = self._per_env_policy(self.make_policy((state.normalizer, state.params.policy)))
+    env_state, data = acting.generate_unroll(self.env, env_state, policy, key_unroll,
+                                             cfg.unroll_length, extra_fields=self.extra_fields)
+    # (time, envs, ...) -> (envs, time, ...): Brax's loss wants [B, T]
+    data = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)
+    normalizer = running_statistics.update(
+        state.normalizer, networks.normalized_subset(data.observation), pmap_axis_name=AXIS)
+
+    def minibatch(carry, batch):
+      opt_state, params, k = carry
+      k, k_loss = jax.random.split(k)
+      (_, metrics), grads = self._loss_and_grad(params, normalizer, batch, k_loss)
+      updates, opt_state = self.optimizer.update(grads, opt_state, params)
+      return (opt_state, optax.apply_updates(params, updates), k), metrics
+
+    def epoch(carry, _):
+      opt_state, params, k = carry
+      k, k_perm, k_grad = jax.random.split(k, 3)
+      n = cfg.num_minibatches
+      shuffled = jax.tree_util.tree_map(
+          lambda x: jax.random.permutation(k_perm, x).reshape((n, -1) + x.shape[1:]), data)
+      (opt_state, params, _), metrics = jax.lax.scan(minibatch, (opt_state, params, k_grad),
+                                                      shuffled)
+      return (opt_state, params, k), metrics
+
+    (opt_state, params, _), metrics = jax.lax.scan(
+        epoch, (state.optimizer_state, state.params, key_sgd), None,
+        length=cfg.num_updates_per_batch)
+    metrics = jax.tree_util.tree_map(jnp.mean, metrics)
+    metrics["reward_mean"] = jax.lax.pmean(jnp.mean(data.reward), AXIS)
+    metrics.update(episode_summary(data.extras["state_extras"]))
+    new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
+                              env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
+    return new_state, env_state, metrics
+
+
+def episode_summary(extras: Mapping[str, Any]) -> dict:
+  """Sums over the episodes that ended during the unroll, across devices.
+
+  Reads ``episode_done`` and the ``episode_metrics`` dict of final episode
+  values (as the environment's wrapper records them) when present; returns
+  ``episodes`` (count) and ``episode/<name>`` (sum), so the host divides once.
+  """
+  if "episode_done" not in extras or "episode_metrics" not in extras:
+    return {}
+  done = extras["episode_done"].astype(jnp.float32)
+  out = {"episodes": jax.lax.psum(jnp.sum(done), AXIS)}
+  for name, value in extras["episode_metrics"].items():
+    out[f"episode/{name}"] = jax.lax.psum(jnp.sum(value * done), AXIS)
+  return out

@@ -1,0 +1,111 @@
+"""The PPO loop's mechanics on a toy env: learning, checkpoint resume, device split."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+from brax.envs.wrappers import training as brax_wrappers
+
+sys.path.insert(0, os.path.dirname(__file__))
+from toy_env import PointNav  # noqa: E402
+
+from mjx_loco import checkpoint, compat, networks, ppo  # noqa: E402
+
+CFG = ppo.PPOConfig(num_envs=8, unroll_length=10, num_minibatches=2, num_updates_per_batch=2,
+                    learning_rate=1e-3)
+NET = networks.NetworkConfig(encoder_sizes=(8, 4), policy_sizes=(16,), value_sizes=(16,))
+
+
+def make_trainer(cfg=CFG):
+  env = PointNav()
+  wrapped = brax_wrappers.wrap(env, episode_length=30, action_repeat=1)
+  return ppo.Trainer(wrapped, cfg, NET, env.observation_size, env.action_size,
+                     extra_fields=("truncation", "episode_done", "episode_metrics"))
+
+
+@pytest.fixture(scope="module")
+def trainer():
+  return make_trainer()
+
+
+def _run(trainer, state, env_state, n):
+  out = []
+  for _ in range(n):
+    state, env_state, m = trainer.iteration(state, env_state)
+    out.append(jax.tree_util.tree_map(lambda x: float(np.asarray(x)[0]), m))
+  return state, env_state, out
+
+
+def test_training_improves_the_toy_return(trainer):
+  state, env_state = trainer.init(seed=0)
+  state, env_state, metrics = _run(trainer, state, env_state, 40)
+  early = np.mean([m["reward_mean"] for m in metrics[:5]])
+  late = np.mean([m["reward_mean"] for m in metrics[-5:]])
+  assert late > early + 0.1, (early, late)
+  assert int(np.asarray(state.env_steps)[0]) == 40 * CFG.steps_per_iteration
+  assert all(np.isfinite(m["total_loss"]) for m in metrics)
+  assert sum(m["episodes"] for m in metrics) > 0
+
+
+def test_resume_from_checkpoint_matches_uninterrupted_run(trainer, tmp_path):
+  state, env_state = trainer.init(seed=3)
+  s_full, e_full, _ = _run(trainer, state, env_state, 4)
+  full = jax.tree_util.tree_map(np.asarray, s_full.params)
+
+  state, env_state = trainer.init(seed=3)
+  state, env_state, _ = _run(trainer, state, env_state, 2)
+  tree = {"train": state, "env": env_state}
+  checkpoint.save(str(tmp_path), 2, tree, {"iteration": 2})
+  del state, env_state
+  like = {"train": trainer.init(seed=99)[0], "env": trainer.init(seed=99)[1]}
+  restored, meta = checkpoint.load(str(tmp_path), like)
+  assert meta["iteration"] == 2
+  restored = compat.shard(restored, jax.local_devices())
+  s_res, _, _ = _run(trainer, restored["train"], restored["env"], 2)
+  jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
+                         full, jax.tree_util.tree_map(np.asarray, s_res.params))
+
+
+def test_bad_settings_raise_before_compiling():
+  with pytest.raises(ValueError, match="num_minibatches"):
+    ppo.PPOConfig(num_envs=6, num_minibatches=4)
+  with pytest.raises(ValueError, match="num_envs"):
+    ppo.PPOConfig(num_envs=0)
+  with pytest.raises(ValueError, match="discounting"):
+    ppo.PPOConfig(discounting=1.5)
+
+
+SPLIT = r"""
+import os, sys, json
+import jax, numpy as np
+sys.path.insert(0, %r)
+import test_ppo as T
+from mjx_loco import ppo
+cfg = ppo.PPOConfig(num_envs=4, unroll_length=8, num_minibatches=1, num_updates_per_batch=1,
+                    normalize_advantage=False)
+tr = T.make_trainer(cfg)
+s, e = tr.init(seed=5)
+for _ in range(3):
+    s, e, m = tr.iteration(s, e)
+leaves = [np.asarray(x)[0].ravel() for x in jax.tree_util.tree_leaves(s.params)]
+print(json.dumps({"devices": len(jax.local_devices()), "p": np.concatenate(leaves)[:200].tolist()}))
+"""
+
+
+def _split_run(devices):
+  env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}",
+             JAX_PLATFORMS="cpu")
+  out = subprocess.run([sys.executable, "-c", SPLIT % os.path.dirname(__file__)], env=env,
+                       capture_output=True, text=True, timeout=600)
+  assert out.returncode == 0, out.stderr[-3000:]
+  import json
+  return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_two_device_split_matches_one_device():
+  one, two = _split_run(1), _split_run(2)
+  assert one["devices"] == 1 and two["devices"] == 2
+  np.testing.assert_allclose(one["p"], two["p"], rtol=1e-4, atol=1e-5)
