@@ -60,8 +60,10 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
   data = jax.jit(jax.vmap(lambda h, q: robot.reset_data(mx, h, q)))(hdata, qpos)
   stand = jnp.asarray(robot.STANDING_POSE)
 
+  # hdata is an argument, never a closure constant: captured per-env
+  # terrains (GBs at 8192 envs) would be baked into the executable.
   @jax.jit
-  def run(d, key):
+  def run(d, hdata, key):
     def body(carry, _):
       d, k = carry
       k, sub = jax.random.split(k)
@@ -72,11 +74,11 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
     return d
 
   t0 = time.perf_counter()
-  d = run(data, jax.random.PRNGKey(1))
+  d = run(data, hdata, jax.random.PRNGKey(1))
   jax.block_until_ready(d.qpos)
   compile_s = time.perf_counter() - t0
   t0 = time.perf_counter()
-  d = run(d, jax.random.PRNGKey(2))
+  d = run(d, hdata, jax.random.PRNGKey(2))
   jax.block_until_ready(d.qpos)
   dt = time.perf_counter() - t0
   env_sps = num_envs * policy_steps / dt
@@ -94,11 +96,12 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
               finite=finite)
 
 
-def run_physics(report, quick, sizes):
+def run_physics(report, quick, sizes, labels=None):
   grid = GridConfig(size_x=4.0, size_y=4.0) if quick else GridConfig()
   steps = 5 if quick else 50
   rows = []
   variants = [("paper", robot.physics_preset("paper")), ("fast", robot.physics_preset("fast"))]
+  variants = [v for v in variants if labels is None or v[0] in labels]
   for label, physics in variants:
     for n in sizes:
       rows.append(physics_throughput(grid, physics, n, steps, label))
@@ -110,6 +113,8 @@ def run_physics(report, quick, sizes):
            ("matched_playground_dt", robot.physics_preset(
                "paper", physics_dt=0.004, action_repeat=5))]
   for label, physics in extra:
+    if labels is not None and label not in labels:
+      continue
     rows.append(physics_throughput(grid, physics, mid, steps, label))
     print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   report["physics"] = rows
@@ -174,6 +179,8 @@ def main(argv=None):
   p.add_argument("--peer-sizes", default=None, help="env counts for the peers (default: sizes >= 4096)")
   p.add_argument("--peer-envs", default="Go1JoystickRoughTerrain,Go1JoystickFlatTerrain",
                  help="Playground envs to measure beside ours")
+  p.add_argument("--physics", default=None,
+                 help="physics rows to run (paper,fast,paper+shin_collision,matched_playground_dt); default all")
   p.add_argument("--out", default=None, help="write the JSON report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
@@ -184,7 +191,7 @@ def main(argv=None):
                 git=_git_rev(), command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
   print(json.dumps({k: report[k] for k in ("device", "jax", "date", "git")}), flush=True)
   if "physics" in sections:
-    run_physics(report, args.quick, sizes)
+    run_physics(report, args.quick, sizes, args.physics.split(",") if args.physics else None)
   if "terrain" in sections:
     run_optional(report, args.quick, "gpu_terrain", "terrain")
   if "lidar" in sections:
