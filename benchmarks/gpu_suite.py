@@ -108,10 +108,12 @@ def run_physics(report, quick, sizes, labels=None):
       print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   mid = sizes[len(sizes) // 2]
   extra = [("paper+shin_collision", robot.physics_preset("paper", shin_collision=True)),
-           # Playground Go1 rough terrain: sim 0.004 s, ctrl 0.02 s; solver
-           # iterations as its MJCF sets them (recorded from the peer below).
+           # Playground Go1 rough terrain (go1_mjx_feetonly.xml): sim 0.004 s,
+           # ctrl 0.02 s, Newton with 1 iteration and 5 line-search
+           # iterations, pyramidal cones, Euler without eulerdamp, 4 foot
+           # spheres against the heightfield: the same contact set as ours.
            ("matched_playground_dt", robot.physics_preset(
-               "paper", physics_dt=0.004, action_repeat=5))]
+               "paper", physics_dt=0.004, action_repeat=5, iterations=1, ls_iterations=5))]
   for label, physics in extra:
     if labels is not None and label not in labels:
       continue
@@ -157,7 +159,8 @@ def run_peers(report, peers_dir, sizes, names):
   probe = subprocess.run([sys.executable, "-c", (
       "import sys; sys.path.insert(0, %r); import playground_bench; "
       "from mujoco_playground import registry; "
-      "e = registry.load('Go1JoystickRoughTerrain'); o = e.mj_model.opt; "
+      "c = registry.get_default_config('Go1JoystickRoughTerrain'); c.impl = 'jax'; "
+      "e = registry.load('Go1JoystickRoughTerrain', config=c); o = e.mj_model.opt; "
       "print(dict(timestep=o.timestep, iterations=o.iterations, ls_iterations=o.ls_iterations, "
       "solver=int(o.solver), cone=int(o.cone), ngeom=e.mj_model.ngeom))") % peers_dir],
       capture_output=True, text=True, timeout=600)
