@@ -1,0 +1,244 @@
+"""GPU benchmark of the LiDAR heightfield ray cast (issue 5).
+
+``run(report, quick)`` measures, for 4096 environments (each on its own
+terrain) with the default 16 x 32 pattern on the default 301 x 301 grid:
+
+* the time of one scan of all environments (exact pyramid walk, pyramid kept
+  in the environment state), with and without building the pyramid inside;
+* rays per second, and the walk's iteration counts (the batch's worst ray
+  sets the loop length under vmap);
+* the same for 16 x 64 rays (FACTS.md section 6's anchor pattern) and a
+  sweep over pyramid levels;
+* a naive 200-sample march (uniform samples over max_range on MuJoCo's
+  triangulation, first sample under the surface, linear interpolation) for
+  comparison, with its error against the exact cast;
+* the amortised cost per policy step with the default refresh interval.
+
+Compile times are reported separately and excluded from the timings. The
+lead's ``gpu_suite.py`` dumps ``report`` to JSON and divides by its physics
+step time. ``quick=True`` runs a toy size (a CPU smoke run).
+
+Usage on its own: ``python benchmarks/gpu_lidar.py [--quick] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_loco import lidar
+from mjx_loco.heightfield import GridConfig, encode, height_at
+
+
+def benchmark_terrains(grid: GridConfig, key: jax.Array, num_envs: int) -> jax.Array:
+  """A mix of terrain families, one per environment: (num_envs, nrow, ncol) heights.
+
+  Family = env index mod 4: rugged hills, stairs at a random heading,
+  pillars and holes, a cliff with rough ground. Stands in for the terrain
+  module's samplers so the benchmark depends on nothing else.
+  """
+  x = jnp.asarray(grid.x_coords(), jnp.float32)[None, :]
+  y = jnp.asarray(grid.y_coords(), jnp.float32)[:, None]
+
+  def one(k, family):
+    ks = jax.random.split(k, 8)
+    # Rugged: a sum of random sinusoids of 0.3-2 m wavelength.
+    freq = jax.random.uniform(ks[0], (12, 2), minval=-20.0, maxval=20.0)
+    phase = jax.random.uniform(ks[1], (12,), maxval=2 * math.pi)
+    amp = jax.random.uniform(ks[2], (12,), minval=0.005, maxval=0.03)
+    rough = jnp.sum(amp[:, None, None] * jnp.sin(freq[:, 0, None, None] * x + freq[:, 1, None, None] * y
+                                                 + phase[:, None, None]), axis=0)
+    # Stairs: 0.3 m treads, 0.05-0.18 m risers, random heading.
+    heading = jax.random.uniform(ks[3], (), maxval=2 * math.pi)
+    rise = jax.random.uniform(ks[4], (), minval=0.05, maxval=0.18)
+    s = x * jnp.cos(heading) + y * jnp.sin(heading)
+    stairs = jnp.clip(jnp.floor((s - 0.5) / 0.3) + 1, 0, 12) * rise
+    # Pillars and holes: a random 0.4 m checker of tall and sunk blocks.
+    cells = jax.random.uniform(ks[5], (grid.nrow // 10 + 1, grid.ncol // 10 + 1))
+    block = cells[(jnp.arange(grid.nrow) // 10)[:, None], (jnp.arange(grid.ncol) // 10)[None, :]]
+    pillars = jnp.where(block > 0.9, 0.4 + 3 * (block - 0.9) * 2, jnp.where(block < 0.08, -0.6, 0.0))
+    pillars = jnp.where(x * x + y * y < 1.0, 0.0, pillars)
+    # Cliff: a 0.8 m drop 1-2 m ahead in a random direction.
+    at = jax.random.uniform(ks[6], (), minval=1.0, maxval=2.0)
+    cliff = jnp.where(s > at, -0.8, 0.0)
+    h = jnp.select([family == 0, family == 1, family == 2], [3 * rough, stairs + 0.3 * rough,
+                                                              pillars + 0.3 * rough],
+                   cliff + rough)
+    return jnp.clip(h, grid.z_min, grid.z_max)
+
+  keys = jax.random.split(key, num_envs)
+  return jax.jit(jax.vmap(one))(keys, jnp.arange(num_envs) % 4)
+
+
+def sensor_poses(cfg: lidar.LidarConfig, grid: GridConfig, heights: jax.Array, key: jax.Array):
+  """Per-env LiDAR origins and world directions (E, R, 3) for random standing poses."""
+  num_envs = heights.shape[0]
+  kx, ky, kyaw = jax.random.split(key, 3)
+  # Inside the border band: poses at least 1 m from the grid's edge (3 m on the default).
+  reach = min(3.0, min(grid.size_x, grid.size_y) / 2 - 1.0)
+  px = jax.random.uniform(kx, (num_envs,), minval=-reach, maxval=reach)
+  py = jax.random.uniform(ky, (num_envs,), minval=-reach, maxval=reach)
+  yaw = jax.random.uniform(kyaw, (num_envs,), maxval=2 * math.pi)
+  ground = jax.vmap(lambda h, a, b: height_at(grid, h, a, b))(heights, px, py)
+  pz = ground + 0.56   # the lidar site above the toes at the nominal height
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+  rot = jnp.stack([jnp.stack([c, -s, zero], -1), jnp.stack([s, c, zero], -1),
+                   jnp.stack([zero, zero, one], -1)], -2)
+  dirs = jnp.einsum("eij,rj->eri", rot, jnp.asarray(cfg.sensor_directions(), jnp.float32))
+  origins = jnp.broadcast_to(jnp.stack([px, py, pz], -1)[:, None, :], dirs.shape)
+  return origins, dirs
+
+
+def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, directions: jax.Array,
+                max_range: float, samples: int = 200) -> jax.Array:
+  """The baseline: ``samples`` uniform steps over max_range, first one under the surface.
+
+  Distances are linearly interpolated between the last sample above and the
+  first below (inf for a miss). Not exact: it steps over features thinner
+  than max_range / samples (5 cm here) and over grazing hits.
+  """
+  t = jnp.arange(1, samples + 1, dtype=jnp.float32) * (max_range / samples)
+  p = origins[..., None, :] + t[:, None] * directions[..., None, :]
+  below = p[..., 2] <= height_at(grid, heights, p[..., 0], p[..., 1])
+  first = jnp.argmax(below, axis=-1)
+  hit = jnp.any(below, axis=-1)
+
+  def gap(k):
+    tk = (k + 1).astype(jnp.float32) * (max_range / samples)
+    q = origins + tk[..., None] * directions
+    return tk, q[..., 2] - height_at(grid, heights, q[..., 0], q[..., 1])
+
+  t1, g1 = gap(first)
+  t0, g0 = gap(jnp.maximum(first - 1, 0))
+  t0 = jnp.where(first == 0, 0.0, t0)
+  g0 = jnp.where(first == 0, origins[..., 2] - height_at(grid, heights, origins[..., 0],
+                                                         origins[..., 1]), g0)
+  frac = jnp.clip(g0 / jnp.where(g0 - g1 > 0, g0 - g1, 1.0), 0.0, 1.0)
+  return jnp.where(hit, t0 + frac * (t1 - t0), jnp.inf)
+
+
+def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
+  """(compile seconds, median run seconds, output)."""
+  t0 = time.perf_counter()
+  compiled = jax.jit(fn).lower(*args).compile()
+  compile_s = time.perf_counter() - t0
+  out = jax.block_until_ready(compiled(*args))   # warm-up
+  runs = []
+  for _ in range(repeats):
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*args))
+    runs.append(time.perf_counter() - t0)
+  return compile_s, float(np.median(runs)), out
+
+
+def run(report: dict, quick: bool) -> None:
+  """Fill ``report`` with LiDAR timings (seconds, rays/s, round counts)."""
+  num_envs = 8 if quick else 4096
+  grid = GridConfig(size_x=4.0, size_y=4.0) if quick else GridConfig()
+  repeats = 2 if quick else 10
+  cfg = lidar.DEFAULT
+  key = jax.random.PRNGKey(0)
+  heights = benchmark_terrains(grid, key, num_envs)
+  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
+  report.update(device=str(jax.devices()[0].device_kind), backend=jax.default_backend(),
+                num_envs=num_envs, grid=list(grid.shape), cell=grid.cell, quick=quick,
+                pattern=[cfg.channels, cfg.azimuths], max_range=cfg.max_range,
+                block_level=lidar.BLOCK_LEVEL, window_columns=lidar.WINDOW_COLUMNS,
+                batch_schedule=str(lidar.BATCH_SCHEDULE), refresh_interval=cfg.refresh_interval)
+
+  build = jax.vmap(lambda h: lidar.build_pyramid(grid, h))
+  c_s, t_s, pyramids = _time(build, hfield, repeats=repeats)
+  report.update(pyramid_build_s=t_s, pyramid_build_compile_s=c_s)
+
+  def batch_cast(data, pyr, o, d):
+    return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr)
+
+  def per_env_cast(data, pyr, o, d):
+    return jax.vmap(lambda h, p, oo, dd: lidar.raycast_heightfield_stats(
+        h, grid, oo, dd, cfg.max_range, p))(data, pyr, o, d)
+
+  for azimuths in ((cfg.azimuths,) if quick else (cfg.azimuths, 64)):
+    pat = lidar.LidarConfig(azimuths=azimuths)
+    origins, dirs = sensor_poses(pat, grid, heights, jax.random.PRNGKey(1))
+    rays = num_envs * pat.num_rays
+    tag = f"{pat.channels}x{azimuths}"
+    c_s, t_s, (dist, rounds) = _time(batch_cast, hfield, pyramids, origins, dirs, repeats=repeats)
+    rounds = np.asarray(rounds)
+    report[f"scan_{tag}_s"] = t_s
+    report[f"scan_{tag}_compile_s"] = c_s
+    report[f"scan_{tag}_rays_per_s"] = rays / t_s
+    report[f"scan_{tag}_hit_fraction"] = float(np.isfinite(np.asarray(dist)).mean())
+    report[f"scan_{tag}_rounds_max"] = int(rounds.max())
+    report[f"scan_{tag}_continued_fraction"] = float((rounds > 1).mean())
+
+    def with_build(data, o, d):
+      return lidar.raycast_heightfield_batch(data, grid, o, d, cfg.max_range)
+    _, t_s, _ = _time(with_build, hfield, origins, dirs, repeats=repeats)
+    report[f"scan_{tag}_with_pyramid_build_s"] = t_s
+
+    _, t_s, (dist_env, _) = _time(per_env_cast, hfield, pyramids, origins, dirs, repeats=repeats)
+    report[f"scan_{tag}_vmapped_per_env_s"] = t_s
+    same = np.asarray(dist_env) == np.asarray(dist)
+    report[f"scan_{tag}_vmapped_equals_batch"] = float(same.mean())
+
+    march = jax.vmap(lambda h, oo, dd: naive_march(grid, h, oo, dd, cfg.max_range))
+    c_s, t_s, naive = _time(march, heights, origins, dirs, repeats=repeats)
+    report[f"naive_march200_{tag}_s"] = t_s
+    report[f"naive_march200_{tag}_compile_s"] = c_s
+    report[f"naive_march200_{tag}_rays_per_s"] = rays / t_s
+    exact_d, naive = np.asarray(dist), np.asarray(naive)
+    agree = (np.isfinite(exact_d) == np.isfinite(naive))
+    both = np.isfinite(exact_d) & np.isfinite(naive)
+    report[f"naive_march200_{tag}_hitmiss_agree"] = float(agree.mean())
+    report[f"naive_march200_{tag}_within_1cm"] = float(
+        (agree & (~both | (np.abs(exact_d - np.where(both, naive, 0)) <= 0.01))).mean())
+
+  # Per policy step: a scan every step (noise and normalisation included), and
+  # the default refresh: refresh_interval policy steps of ``update`` (the
+  # batch-level cond skips the cast on the other steps), divided by it.
+  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+
+  def full_scan(data, pyr, o, d, k):
+    dist = lidar.raycast_heightfield_batch(data, grid, o, d, cfg.max_range, pyr)
+    keys = jax.random.split(k, num_envs)
+    return jax.vmap(lambda x, kk: lidar.normalize_ranges(cfg, x, kk))(dist, keys)
+
+  c_s, t_s, first = _time(full_scan, hfield, pyramids, origins, dirs, key, repeats=repeats)
+  report["scan_per_policy_step_every_step_s"] = t_s
+
+  def refresh_steps(data, pyr, o, d, k, first):
+    state = lidar.init_state(cfg, first)
+
+    def policy_step(st, kk):
+      st = lidar.update(cfg, st, lambda: full_scan(data, pyr, o, d, kk))
+      return st, None
+    state, _ = jax.lax.scan(policy_step, state, jax.random.split(k, cfg.refresh_interval))
+    return lidar.observation(cfg, state)
+
+  _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
+  report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
+
+
+def main():
+  parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  parser.add_argument("--quick", action="store_true", help="toy size (CPU smoke run)")
+  parser.add_argument("--json", default="", help="also write the report to this JSON file")
+  args = parser.parse_args()
+  report: dict = {}
+  run(report, args.quick)
+  text = json.dumps(report, indent=1, sort_keys=True)
+  print(text)
+  if args.json:
+    with open(args.json, "w") as f:
+      f.write(text)
+
+
+if __name__ == "__main__":
+  main()
