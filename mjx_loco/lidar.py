@@ -31,14 +31,16 @@ ahead of the front toes (x = 0.20 m). Mounted level, the lowest channel
 (-15 deg) first meets flat ground 2.1 m ahead and the robot is blind to a
 hole under its feet. The default mount is pitched 36 deg nose down (a
 rotation about the trunk's +y axis). The forward column (azimuth 0) then
-has depressions 21..51 deg and its 16 channels hit flat ground between
-0.47 m and 1.48 m ahead of the front toes (sensor-to-ground ranges
-0.72 m to 1.57 m); the off-axis azimuths of the lowest channels fill the
-band in front of the legs down to 0.30 m ahead of the toes (the lowest
-channel's ring reaches 0.33 m ahead of the toes at y = +-0.13 m with 32
-azimuths; ``tests/test_lidar.py`` checks all of this). The rear rays point
-upwards (21..51 deg) and only see tall obstacles, the side rays stay near
-horizontal: the trade any pitched 30-deg sensor makes for seeing the ground
+has depressions 21..51 deg and all its 16 channels hit flat ground between
+0.47 m and 1.45 m ahead of the front toes (sensor ranges 0.71 to 1.54 m);
+the strip in front of the legs (|y| <= 0.15 m) is sampled from 0.46 m to
+1.45 m ahead with gaps of at most 0.16 m. A 30 deg fan 0.56 m up cannot
+cover all of 0.3-1.5 m (that takes 20.7..63.4 deg of depression): 36 deg
+puts every forward ray inside the band and spans 80% of it; the first
+0.16 m of it was in view 0.2-0.3 s earlier at walking speed.
+``tests/test_lidar.py`` checks these numbers. The rear rays point upwards
+(21..51 deg) and only see tall obstacles; the side rays stay near
+horizontal: the trade any pitched 30 deg sensor makes for seeing the ground
 in front of the feet.
 
 Heightfield ray cast: algorithm

@@ -21,6 +21,7 @@ import scipy.ndimage
 from mujoco import mjx
 
 from mjx_loco import lidar, robot
+from mjx_loco import terrain as terrain_lib
 from mjx_loco.heightfield import GridConfig, encode, height_at
 
 # ----------------------------------------------------------------------------
@@ -226,9 +227,14 @@ def agreement_data():
 
 
 @pytest.fixture(scope="module")
-def batch_cast(agreement_data):
-  fn = jax.jit(lambda t, o, d: lidar.raycast_heightfield_batch_stats(t, SMALL, o, d, FAR))
-  return fn(agreement_data["hfield"], agreement_data["origins"], agreement_data["dirs"])
+def cast_fn():
+  """The batched cast on SMALL, compiled once for the agreement shapes."""
+  return jax.jit(lambda t, o, d: lidar.raycast_heightfield_batch_stats(t, SMALL, o, d, FAR))
+
+
+@pytest.fixture(scope="module")
+def batch_cast(agreement_data, cast_fn):
+  return cast_fn(agreement_data["hfield"], agreement_data["origins"], agreement_data["dirs"])
 
 
 # ----------------------------------------------------------------------------
@@ -268,6 +274,52 @@ def test_matches_mj_ray_on_every_terrain(agreement_data, batch_cast):
   # Within 1 mm means much tighter in practice (float32 vs double).
   both = np.isfinite(dist) & np.isfinite(refs) & real
   assert np.percentile(np.abs(dist - refs)[both], 99) < 1e-4
+
+
+def test_matches_mj_ray_on_every_terrain_family(agreement_data, cast_fn):
+  """The terrain module's families (hardest difficulty) on the same grid, through
+  the same compiled cast: LiDAR-pattern rays from the task's start pose and
+  from random poses (mirrored down), against mj_ray."""
+  cfg = terrain_lib.TerrainConfig(grid=SMALL, d0=terrain_lib.Bounds(1.0, 2.5))
+  rng = np.random.default_rng(5)
+  width = agreement_data["origins"].shape[1]
+  names, heights, origins, dirs, refs = [], [], [], [], []
+  for fid, name in enumerate(terrain_lib.FAMILIES):
+    task = jax.device_get(terrain_lib.sample_task_of_family_jit(
+        jax.random.PRNGKey(fid), jnp.int32(fid), cfg, jnp.float32(1.0)))
+    h = np.asarray(task.heights, np.float32)
+    start = np.asarray(task.start)
+    d_start = lidar.DEFAULT.sensor_directions() @ rot_z(float(task.yaw)).T
+    o_start = np.broadcast_to(start + [0.22 * math.cos(task.yaw), 0.22 * math.sin(task.yaw), 0.14],
+                              d_start.shape)
+    o_rand, d_rand = pattern_rays(SMALL, h, rng, 6, mirror_down=True)
+    o = np.concatenate([o_start, o_rand])[:width]
+    d = np.concatenate([d_start, d_rand])[:width]
+    real = len(o)
+    names.append(name)
+    heights.append(h)
+    origins.append(np.concatenate([o, np.broadcast_to([0.0, 0.0, 5.0], (width - len(o), 3))]))
+    dirs.append(np.concatenate([d, np.broadcast_to([0.0, 0.0, 1.0], (width - len(d), 3))]))
+    refs.append(np.concatenate([reference(SMALL, h, o, d), np.full(width - len(o), np.inf)]))
+  batch = agreement_data["hfield"].shape[0]
+  bad_total, rays_total = 0, 0
+  for start in range(0, len(names), batch):
+    group = list(range(start, min(start + batch, len(names))))
+    pad = group + [group[-1]] * (batch - len(group))
+    hf = jnp.stack([encode(SMALL, jnp.asarray(heights[i])) for i in pad])
+    # The module's compiled cast: same shapes, same grid.
+    dist = np.asarray(cast_fn(hf, np.stack([origins[i] for i in pad]),
+                              np.stack([dirs[i] for i in pad]))[0])
+    for row, i in enumerate(group):
+      bad = compare(dist[row], refs[i])[:real]
+      print(f"{names[i]:16s} rays {real} hits {np.isfinite(refs[i][:real]).mean():6.1%} "
+            f"disagree {bad.sum()}")
+      for j in np.nonzero(bad)[0]:
+        assert explained_by_rounding(SMALL, heights[i], origins[i][j], dirs[i][j], dist[row, j]), \
+            (names[i], j)
+      bad_total += bad.sum()
+      rays_total += len(bad)
+  assert 1.0 - bad_total / rays_total >= 0.999
 
 
 def test_lidar_pattern_rays_mostly_hit(agreement_data):
