@@ -25,7 +25,9 @@ metres, shape ``grid.shape``:
   cliff            a winding path of width W at 0 with a drop of depth h on
                    both sides (everything off the path is the drop).
   forest           thin tall trees (square pillars) on rugged ground.
-  slopes           a ramp of angle theta up (or down) to a plateau and back.
+  slopes           a ramp of angle theta up (or down) to a plateau and back,
+                   all between start and target (rise and plateau shortened
+                   to fit d_0: the realised values are in the params).
   stepping_stones  a pit across the line, crossed on square stones of size
                    s separated by gaps g, tops jittered in height.
 
@@ -74,8 +76,8 @@ nodes reachable from the start are found by alternating row/column sweeps
 columns, so the number of sweeps is the number of turns of the path, not its
 length) inside a ``lax.while_loop`` of at most ``path_max_sweeps`` sweeps.
 The task is feasible when the target's node is reached. An infeasible sample
-is repaired: a corridor of width ``2 * robot_clearance + 0.5`` m is carved
-along the straight line, a ramp between the start and target levels; the
+is repaired: a corridor (about 1 m wide on the default grid) is carved along
+the straight line, a ramp between the start and target levels; the
 repaired terrain is checked again (``Task.feasible``) and flagged
 (``Task.repaired``).
 
@@ -128,8 +130,8 @@ _SPAWN_BLEND_SLOPE = 1.0
 _MIN_GAP_PLATFORM = 0.5
 # Rugged ground under the forest's trees: smoothing length (m).
 _FOREST_GROUND_SIGMA = 0.15
-# Extra corridor width (m) beyond 2 * robot_clearance when repairing.
-_REPAIR_EXTRA_WIDTH = 0.5
+# Free width (m) of a repair corridor beyond what the path check needs.
+_REPAIR_EXTRA_WIDTH = 0.3
 
 
 # ----------------------------------------------------------------------------
@@ -786,7 +788,12 @@ def slopes(key, raw, lay, ctx, bounds):
   sign = jnp.where(jax.random.bernoulli(key), 1.0, -1.0)
   a, _ = _local(lay, ctx.grid)
   t = jnp.tan(jnp.deg2rad(angle))
+  # Up, plateau, down, all between the keepouts (start and target on flat
+  # ground): shorten the plateau first, then lower the rise, to fit d0.
   a0 = ctx.keepout
+  span = lay.d0 - 2 * ctx.keepout
+  plateau = jnp.clip(span - 2 * rise / t, 0.0, plateau)
+  rise = jnp.minimum(rise, t * (span - plateau) / 2)
   a2 = a0 + 2 * rise / t + plateau
   h = sign * jnp.clip(jnp.minimum(t * (a - a0), t * (a2 - a)), 0.0, rise)
   return _pad([angle, rise, plateau, sign, a0]), h.astype(jnp.float32)
@@ -895,12 +902,18 @@ def _unskew(g: jax.Array, nc: int) -> jax.Array:
   return flat.reshape(nr, nc + nr)[:, :nc]
 
 
-def _closing_1d(f: jax.Array, length: int, axis: int, valid=None) -> jax.Array:
+def _closing_1d(f: jax.Array, length: int, axis: int) -> jax.Array:
   """Grey closing along one axis with a window of ``length`` vertices.
 
   Dilation: max over the window ending at x; erosion: min over the windows
-  starting at x (outside the grid, or outside ``valid``, is ignored).
+  starting at x. Off the grid counts as bottomless (-inf) and the dilation is
+  evaluated there too, so a depression that runs off the grid is never
+  bridged by a window reaching past the edge.
   """
+  n = f.shape[axis]
+  ext = [(0, 0), (0, 0)]
+  ext[axis] = (length - 1, length - 1)
+  f = jnp.pad(f, ext, constant_values=-jnp.inf)
   window = [1, 1]
   window[axis] = length
   before = [(0, 0), (0, 0)]
@@ -908,27 +921,8 @@ def _closing_1d(f: jax.Array, length: int, axis: int, valid=None) -> jax.Array:
   after = [(0, 0), (0, 0)]
   after[axis] = (0, length - 1)
   dil = jax.lax.reduce_window(f, -jnp.inf, jax.lax.max, window, (1, 1), before)
-  if valid is not None:
-    dil = jnp.where(valid, dil, jnp.inf)
-  return jax.lax.reduce_window(dil, jnp.inf, jax.lax.min, window, (1, 1), after)
-
-
-def _directional_closing(cfg: TerrainConfig, h: jax.Array) -> jax.Array:
-  cell = cfg.grid.cell
-  out = h
-  l_axis = int(math.floor(cfg.max_gap_width / cell + 1e-6))
-  l_diag = int(math.floor(cfg.max_gap_width / (cell * math.sqrt(2)) + 1e-6))
-  if l_axis >= 2:
-    out = jnp.maximum(out, _closing_1d(h, l_axis, 1))
-    out = jnp.maximum(out, _closing_1d(h, l_axis, 0))
-  if l_diag >= 2:
-    nc = h.shape[1]
-    valid = _skew(jnp.ones(h.shape, bool), False)
-    for flip in (False, True):  # anti-diagonal, then diagonal (columns flipped)
-      f = h[:, ::-1] if flip else h
-      c = _unskew(_closing_1d(_skew(f, -jnp.inf), l_diag, 0, valid), nc)
-      out = jnp.maximum(out, c[:, ::-1] if flip else c)
-  return out
+  ero = jax.lax.reduce_window(dil, jnp.inf, jax.lax.min, window, (1, 1), after)
+  return jax.lax.slice_in_dim(ero, length - 1, length - 1 + n, axis=axis)
 
 
 def gap_closing(cfg: TerrainConfig, h: jax.Array) -> jax.Array:
@@ -937,14 +931,25 @@ def gap_closing(cfg: TerrainConfig, h: jax.Array) -> jax.Array:
 
   A closing along a direction with a window of L vertices fills a depression
   whose lips are j - i steps apart iff j - i <= L, so L = floor(gap / step)
-  with step = cell along rows/columns and cell * sqrt(2) along diagonals; the
-  result is the max over the 4 directions. Two passes: the second fills what
-  is left between filled gaps (the corners of the cross between four stepping
-  stones lie on no short line of the original terrain). Written as
-  reduce_window ops (diagonals on a skewed copy) so XLA keeps the terrain as
-  one buffer instead of re-evaluating it in every shifted read.
+  with step = cell along rows/columns and cell * sqrt(2) along diagonals.
+  Rows and columns first, then both diagonals on that result: the cross
+  between four stepping stones is bridged once the gaps beside it are. Written
+  as reduce_window ops (diagonals on a skewed copy) so XLA keeps the terrain
+  as one buffer instead of re-evaluating it in every shifted read.
   """
-  return _directional_closing(cfg, _directional_closing(cfg, h))
+  cell = cfg.grid.cell
+  out = h
+  l_axis = int(math.floor(cfg.max_gap_width / cell + 1e-6))
+  l_diag = int(math.floor(cfg.max_gap_width / (cell * math.sqrt(2)) + 1e-6))
+  if l_axis >= 2:
+    out = jnp.maximum(jnp.maximum(out, _closing_1d(h, l_axis, 1)), _closing_1d(h, l_axis, 0))
+  if l_diag >= 2:
+    base, nc = out, h.shape[1]
+    for flip in (False, True):  # anti-diagonal, then diagonal (columns flipped)
+      f = base[:, ::-1] if flip else base
+      c = _unskew(_closing_1d(_skew(f, -jnp.inf), l_diag, 0), nc)
+      out = jnp.maximum(out, c[:, ::-1] if flip else c)
+  return out
 
 
 def walkable_nodes(cfg: TerrainConfig, h: jax.Array) -> jax.Array:
@@ -1050,7 +1055,11 @@ def repair_corridor(cfg: TerrainConfig, h: jax.Array, lay: Layout) -> jax.Array:
   ls = _nearest_vertex_height(h, lay.start, g)
   lt = _nearest_vertex_height(h, lay.target, g)
   ramp = ls + (lt - ls) * jnp.clip(a / lay.d0, 0.0, 1.0)
-  half = cfg.robot_clearance + _REPAIR_EXTRA_WIDTH / 2
+  # Wide enough for the check at any angle: the blocked rim (one vertex), the
+  # clearance inflation (a square: up to sqrt(2) x along a diagonal) and the
+  # coarse nodes' spacing, plus a margin.
+  half = (cfg.robot_clearance * math.sqrt(2) + (2 + cfg.path_stride) * g.cell
+          + _REPAIR_EXTRA_WIDTH / 2)
   inside = (jnp.abs(b) <= half) & (a >= -cfg.spawn_radius) & (a <= lay.d0 + cfg.spawn_radius)
   return jnp.where(inside, ramp, h)
 
@@ -1126,6 +1135,11 @@ def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
   return Task(family=jnp.asarray(family, jnp.int32), difficulty=difficulty, params=params,
               heights=h, start=start, yaw=lay.yaw, target=target, d0=lay.d0,
               bearing=lay.bearing, key=key, feasible=feasible, repaired=~ok)
+
+
+# One compiled sampler per config, shared by every caller in a process (the
+# preview, tests): family and difficulty are traced, so all families share it.
+sample_task_of_family_jit = jax.jit(sample_task_of_family, static_argnames=("cfg",))
 
 
 def sample_family(key: jax.Array, cfg: TerrainConfig) -> jax.Array:
@@ -1285,7 +1299,6 @@ def preview(path: str, cfg: TerrainConfig = TerrainConfig(), seed: int = 0,
   import matplotlib.pyplot as plt
   from matplotlib.patches import Circle, Rectangle
 
-  gen = jax.jit(lambda k, f, d: sample_task_of_family(k, f, cfg, d))
   panels = [(f, d) for f in families for d in difficulties]
   ncols = 2 * len(difficulties) if len(difficulties) <= 3 else len(difficulties)
   nrows = math.ceil(len(panels) / ncols)
@@ -1297,7 +1310,8 @@ def preview(path: str, cfg: TerrainConfig = TerrainConfig(), seed: int = 0,
     ax.axis("off")
   for i, ((name, d), ax) in enumerate(zip(panels, axes.ravel())):
     key = jax.random.fold_in(jax.random.PRNGKey(seed), i)
-    task = jax.device_get(gen(key, jnp.int32(FAMILY_ID[name]), jnp.float32(d)))
+    task = jax.device_get(sample_task_of_family_jit(key, jnp.int32(FAMILY_ID[name]), cfg,
+                                                    jnp.float32(d)))
     tasks.append(task)
     h = np.asarray(task.heights)
     im = ax.imshow(h, origin="lower", extent=extent, cmap="terrain",
