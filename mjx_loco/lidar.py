@@ -1045,34 +1045,39 @@ def _preview(args) -> None:
   hit = np.asarray(obs) < 1.0
   pts = np.asarray(origins) + np.asarray(dirs) * dist[:, None]
 
-  fig = plt.figure(figsize=(14, 6.5))
+  fig = plt.figure(figsize=(15, 6.5))
   ax = fig.add_subplot(1, 2, 1, projection="3d")
-  lim = min(4.0, args.size / 2)
-  sel = np.abs(grid.x_coords()) <= lim
-  ys = np.abs(grid.y_coords()) <= lim
+  lim = min(3.0, args.size / 2)
+  xs, ys = np.abs(grid.x_coords()) <= lim, np.abs(grid.y_coords()) <= lim
   stride = max(1, int(0.08 / grid.cell))
-  X, Y = np.meshgrid(grid.x_coords()[sel][::stride], grid.y_coords()[ys][::stride])
-  Z = heights[np.ix_(ys, sel)][::stride, ::stride]
-  ax.plot_surface(X, Y, Z, cmap="terrain", alpha=0.35, linewidth=0, antialiased=False)
-  p = pts[hit]
-  sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=dist[hit], cmap="viridis_r", s=4 if args.full else 10,
-                  vmin=0, vmax=cfg.max_range, depthshade=False)
+  X, Y = np.meshgrid(grid.x_coords()[xs][::stride], grid.y_coords()[ys][::stride])
+  Z = heights[np.ix_(ys, xs)][::stride, ::stride]
+  ax.plot_surface(X, Y, Z, cmap="Greys", vmin=Z.min() - 1.0, vmax=Z.max() + 0.5, alpha=0.45,
+                  linewidth=0, antialiased=False, shade=False)
+  shown = hit & (np.abs(pts[:, 0]) <= lim) & (np.abs(pts[:, 1]) <= lim)
+  p = pts[shown]
+  sc = ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=dist[shown], cmap="viridis", s=3 if args.full else 14,
+                  vmin=0, vmax=cfg.max_range / 2, depthshade=False)
   o = np.asarray(origins[0])
-  ax.scatter([o[0]], [o[1]], [o[2]], c="red", s=40, marker="^")
+  ax.scatter([o[0]], [o[1]], [o[2]], c="red", s=60, marker="^", label="sensor")
   toes = np.asarray(robot.foot_positions(data))
-  ax.scatter(toes[:, 0], toes[:, 1], toes[:, 2], c="black", s=25)
+  ax.scatter(toes[:, 0], toes[:, 1], toes[:, 2], c="black", s=25, label="toes")
   ax.set_xlim(-lim, lim)
   ax.set_ylim(-lim, lim)
-  ax.set_zlim(-1.0, 1.5)
-  ax.set_xlabel("x (m)")
+  ax.set_zlim(min(-0.5, float(Z.min())), max(1.0, float(Z.max()) + 0.2))
+  ax.set_box_aspect((1, 1, 0.45))
+  ax.view_init(elev=32, azim=-135)
+  ax.set_xlabel("x (m, robot heading)")
   ax.set_ylabel("y (m)")
-  ax.set_title(f"{cfg.channels} x {cfg.azimuths} scan over '{args.terrain}', "
-               f"pitch {cfg.mount_pitch_deg:g} deg: {hit.mean():.0%} hits")
+  ax.legend(loc="upper left")
+  ax.set_title(f"{cfg.channels} x {cfg.azimuths} scan over '{args.terrain}', mount pitch "
+               f"{cfg.mount_pitch_deg:g} deg: {hit.mean():.0%} of rays hit within "
+               f"{cfg.max_range:g} m")
   fig.colorbar(sc, ax=ax, shrink=0.6, label="range (m)")
   ax2 = fig.add_subplot(1, 2, 2)
   image = np.asarray(obs).reshape(cfg.channels, cfg.azimuths)[::-1]
   el = cfg.elevations_deg()
-  im = ax2.imshow(image, aspect="auto", cmap="viridis_r", vmin=0, vmax=1, interpolation="nearest",
+  im = ax2.imshow(image, aspect="auto", cmap="viridis", vmin=0, vmax=1, interpolation="nearest",
                   extent=(0, 360, el[0] - 1, el[-1] + 1))
   ax2.set_xlabel("azimuth (deg, counter-clockwise from ahead)")
   ax2.set_ylabel("channel elevation in the sensor frame (deg)")

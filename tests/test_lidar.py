@@ -273,7 +273,7 @@ def test_matches_mj_ray_on_every_terrain(agreement_data, batch_cast):
                                  dist[e, i]), (name, kinds[e, i], i)
   # Within 1 mm means much tighter in practice (float32 vs double).
   both = np.isfinite(dist) & np.isfinite(refs) & real
-  assert np.percentile(np.abs(dist - refs)[both], 99) < 1e-4
+  assert np.percentile(np.abs(dist[both] - refs[both]), 99) < 1e-4
 
 
 def test_matches_mj_ray_on_every_terrain_family(agreement_data, cast_fn):
