@@ -1101,12 +1101,14 @@ def _family_generator(cfg: TerrainConfig, family: int) -> Callable:
 
 
 def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
-                          difficulty=None) -> Task:
+                          difficulty=None, active_only: bool = False) -> Task:
   """The task of a given family from a key (family: int or traced int32).
 
   A Python int calls that family's function alone; a traced index goes
-  through ``lax.switch`` (under vmap with a batched index, every family is
-  evaluated: see the module doc).
+  through ``lax.switch`` (under vmap with a batched index, every branch is
+  evaluated: see the module doc). ``active_only``: the switch has branches
+  for the positive-weight families only (the family must be one of them), so
+  zero-weight families cost nothing; the task is the same.
   """
   difficulty = cfg.difficulty if difficulty is None else difficulty
   difficulty = jnp.asarray(difficulty, jnp.float32)
@@ -1116,8 +1118,12 @@ def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
   if isinstance(family, (int, np.integer)):
     params, h = _family_generator(cfg, int(family))(k_terrain, difficulty, lay)
   else:
-    branches = [_family_generator(cfg, f) for f in range(len(FAMILIES))]
-    params, h = jax.lax.switch(family, branches, k_terrain, difficulty, lay)
+    ids = cfg.active_families if active_only else tuple(range(len(FAMILIES)))
+    branches = [_family_generator(cfg, f) for f in ids]
+    position = np.zeros(len(FAMILIES), np.int32)
+    position[list(ids)] = np.arange(len(ids))
+    index = jnp.asarray(position)[family]
+    params, h = jax.lax.switch(index, branches, k_terrain, difficulty, lay)
   g = cfg.grid
   h = jnp.clip(h, g.z_min, g.z_max)
   ok = path_check(cfg, h, lay.start, lay.target)
@@ -1150,7 +1156,7 @@ def sample_family(key: jax.Array, cfg: TerrainConfig) -> jax.Array:
 
 def sample_task(key: jax.Array, cfg: TerrainConfig, difficulty=None) -> Task:
   """One task from the weighted family mix; reproducible from ``key``."""
-  return sample_task_of_family(key, sample_family(key, cfg), cfg, difficulty)
+  return sample_task_of_family(key, sample_family(key, cfg), cfg, difficulty, active_only=True)
 
 
 def _per_env(difficulty, cfg, num_envs):
@@ -1159,21 +1165,21 @@ def _per_env(difficulty, cfg, num_envs):
 
 
 def sample_tasks(key: jax.Array, cfg: TerrainConfig, num_envs: int, difficulty=None,
-                 family=None, chunk: Optional[int] = None) -> Task:
+                 family=None, chunk: Optional[int] = None, active_only: bool = False) -> Task:
   """``num_envs`` tasks, one key each (``split(key, num_envs)``).
 
   family None: the weighted mix (lax.switch under vmap: every family is
   evaluated per env). family given (int or traced scalar, e.g. from
   ``sequential_family``): every env on that family, only it evaluated.
   difficulty: scalar or (num_envs,). chunk: generate in chunks of this many
-  envs (lax.map) to bound memory.
+  envs (lax.map) to bound memory. active_only: see ``sample_task_of_family``.
   """
   keys = jax.random.split(key, num_envs)
   diffs = _per_env(difficulty, cfg, num_envs)
   if family is None:
     fn = lambda kd: sample_task(kd[0], cfg, kd[1])  # noqa: E731
   else:
-    fn = lambda kd: sample_task_of_family(kd[0], family, cfg, kd[1])  # noqa: E731
+    fn = lambda kd: sample_task_of_family(kd[0], family, cfg, kd[1], active_only)  # noqa: E731
   if chunk is None or chunk >= num_envs:
     return jax.vmap(fn)((keys, diffs))
   return jax.lax.map(fn, (keys, diffs), batch_size=chunk)
@@ -1195,7 +1201,7 @@ def sample_tasks_for_step(key: jax.Array, cfg: TerrainConfig, step, num_envs: in
   """Tasks under ``cfg.schedule``: 'mixed' ignores step, 'sequential' uses it."""
   if cfg.schedule == "sequential":
     return sample_tasks(key, cfg, num_envs, difficulty, family=sequential_family(cfg, step),
-                        chunk=chunk)
+                        chunk=chunk, active_only=True)
   return sample_tasks(key, cfg, num_envs, difficulty, chunk=chunk)
 
 
