@@ -24,9 +24,17 @@ def _manager(directory: str, max_to_keep: Optional[int] = 3) -> ocp.CheckpointMa
   return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
+def _flat(tree: Any) -> dict:
+  """Non-empty leaves by position: orbax refuses zero-size arrays (MJX data has
+  some, e.g. ``act`` for a model without activations); those come back from
+  the ``like`` tree on load."""
+  leaves = jax.tree_util.tree_leaves(tree)
+  return {f"{i:05d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
+
+
 def save(directory: str, step: int, tree: Any, meta: dict) -> None:
   """Write ``tree`` (arrays) and ``meta`` (JSON) as checkpoint ``step``; waits for the write."""
-  host_tree = jax.tree_util.tree_map(np.asarray, tree)
+  host_tree = _flat(tree)
   with _manager(directory) as mgr:
     mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(host_tree),
                                            meta=ocp.args.JsonSave(meta)))
@@ -54,11 +62,12 @@ def load(directory: str, like: Any, step: Optional[int] = None) -> tuple[Any, di
     step = mgr.latest_step() if step is None else step
     if step is None:
       raise FileNotFoundError(f"no checkpoint in {directory}")
-    abstract = jax.tree_util.tree_map(
-        lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), like)
+    abstract = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _flat(like).items()}
     out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                     meta=ocp.args.JsonRestore()))
-  return out["state"], out["meta"]
+  leaves, treedef = jax.tree_util.tree_flatten(like)
+  restored = [out["state"].get(f"{i:05d}", np.asarray(x)) for i, x in enumerate(leaves)]
+  return jax.tree_util.tree_unflatten(treedef, restored), out["meta"]
 
 
 def config_fingerprint(config: dict) -> str:

@@ -126,8 +126,23 @@ class Trainer:
         gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon,
         normalize_advantage=cfg.normalize_advantage, vf_coefficient=cfg.vf_loss_coefficient)
     self._loss_and_grad = gradients.loss_and_pgrad(loss_fn, pmap_axis_name=AXIS, has_aux=True)
-    self.iteration = jax.pmap(self._iteration, axis_name=AXIS, donate_argnums=(0, 1))
+    self._pmapped_iteration = jax.pmap(self._iteration, axis_name=AXIS, donate_argnums=(0, 1))
     self.reset = jax.pmap(env.reset, axis_name=AXIS)
+    self._identity = jax.pmap(lambda tree: tree, axis_name=AXIS)
+
+  def as_pmapped(self, tree):
+    """The same values with the sharding a pmap output has. Inputs placed
+    otherwise (device_put_replicated, a restored checkpoint) would compile
+    the iteration again once its own outputs come back in."""
+    return self._identity(tree)
+
+  def iteration(self, state, env_state):
+    """One pmapped iteration. Weak types are stripped on the way in and out
+    (as Brax does): a weakly typed leaf in a fresh state would otherwise
+    compile the iteration a second time on its second call."""
+    state, env_state = strip_weak_types((state, env_state))
+    state, env_state, metrics = self._pmapped_iteration(state, env_state)
+    return (*strip_weak_types((state, env_state)), metrics)
 
   # -- state ------------------------------------------------------------------
 
@@ -150,7 +165,7 @@ class Trainer:
     env_keys = jax.random.split(key_env, self.cfg.num_envs).reshape(
         (self.num_devices, -1, 2))
     env_state = self.reset(env_keys)
-    return state, env_state
+    return self.as_pmapped(strip_weak_types(state)), env_state
 
   def policy_params(self, state: TrainingState):
     """(normaliser, policy params) of device 0: what inference needs."""
@@ -206,6 +221,12 @@ class Trainer:
     new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
                               env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
     return new_state, env_state, metrics
+
+
+def strip_weak_types(tree):
+  def strip(x):
+    return x.astype(x.dtype) if getattr(x, "weak_type", False) else x
+  return jax.tree_util.tree_map(strip, tree)
 
 
 def episode_summary(extras: Mapping[str, Any]) -> dict:

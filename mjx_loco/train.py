@@ -1,23 +1,393 @@
-"""``python -m mjx_loco.train``: the project's main job.
+"""``python -m mjx_loco.train``: multi-task PPO for LiDAR-driven locomotion.
 
-NOT YET TRAINING. PPO training (issue 7) has not landed: until it does, this
-command says so and runs the physics demo (``mjx_loco.demo``) on its CPU
-default instead -- a batch of robots holding the standing pose, each on its
-own heightfield, stepped in MJX -- so the main command does real work and
-reports real throughput. Every flag is passed to the demo (see ``--help``).
+One policy is trained over a stream of random terrain tasks, a fresh task for
+every environment at every episode (``mjx_loco.env``), with the paper's
+architecture (``mjx_loco.networks``) and Brax's PPO pieces in our own outer
+loop (``mjx_loco.ppo``). Presets:
+
+  cpu (default)  a few minutes on 2 CPU cores: flat tasks on a 6 x 6 m grid,
+                 500 Hz physics, 16 x 8 LiDAR, 16 envs.
+  gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
+                 16 x 32 LiDAR, 4096 envs.
+
+Variants (the paper's ablations; any preset): full, reactive (no PMTG),
+blind (no LiDAR input), sequential (one family at a time), single_family
+(``--families`` names it), curriculum (legged_gym-style difficulty levels).
+
+Outputs in ``--out``: ``metrics.jsonl`` (one line per iteration),
+TensorBoard events, ``curve.png`` (training curve), ``checkpoints/`` (orbax;
+``--resume DIR`` continues a killed run to the same total steps), and
+``eval.json`` (deterministic evaluation before and after training).
 """
 
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
 import sys
+import time
+from typing import Optional
 
-from mjx_loco import demo
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-BANNER = ("mjx_loco.train: PPO training is NOT IMPLEMENTED YET (issue 7). "
-          "Running the MJX physics demo instead (python -m mjx_loco.demo).")
+from mjx_loco import checkpoint, compat, networks, ppo, terrain
+from mjx_loco import env as nav_env
+
+PRESETS = ("cpu", "gpu")
+VARIANTS = ("full", "reactive", "blind", "sequential", "single_family", "curriculum")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  """A whole run: environment, networks, PPO, length, logging."""
+
+  env: nav_env.EnvConfig
+  net: networks.NetworkConfig
+  ppo: ppo.PPOConfig
+  num_timesteps: int
+  seed: int = 0
+  checkpoint_every: int = 20  # iterations
+  eval_envs_per_family: int = 8
+  action_offset_note: str = ""
+
+  def __post_init__(self):
+    if not (isinstance(self.num_timesteps, int) and self.num_timesteps >= self.ppo.steps_per_iteration):
+      raise ValueError(f"num_timesteps={self.num_timesteps!r} is invalid: accepted range is "
+                       f"[{self.ppo.steps_per_iteration} (one iteration), inf)")
+    if not (isinstance(self.checkpoint_every, int) and self.checkpoint_every >= 1):
+      raise ValueError(f"checkpoint_every={self.checkpoint_every!r} is invalid: accepted range "
+                       "is [1, inf)")
+    if not (isinstance(self.eval_envs_per_family, int) and self.eval_envs_per_family >= 0):
+      raise ValueError(f"eval_envs_per_family={self.eval_envs_per_family!r} is invalid: "
+                       "accepted range is [0, inf)")
+
+  @property
+  def num_iterations(self) -> int:
+    return -(-self.num_timesteps // self.ppo.steps_per_iteration)
+
+  def to_json(self) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(self), default=str))
+
+
+def cpu_env_config() -> nav_env.EnvConfig:
+  base = nav_env.env_preset("tiny")
+  terr = dataclasses.replace(base.terrain, weights={"flat": 1.0})
+  return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(),
+                             privileged_obs=False, action_offset="open_loop_gait",
+                             pool_size=16, pool_refresh=2)
+
+
+def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
+                num_timesteps: Optional[int] = None, seed: int = 0,
+                families: Optional[tuple] = None, **ppo_overrides) -> TrainConfig:
+  """The run for a preset and variant; raises ValueError on impossible settings."""
+  if preset not in PRESETS:
+    raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
+  if variant not in VARIANTS:
+    raise ValueError(f"variant={variant!r} is invalid: accepted values are {VARIANTS}")
+  if preset == "cpu":
+    env_cfg = cpu_env_config()
+    ppo_cfg = ppo.PPOConfig(num_envs=16, unroll_length=16, num_minibatches=4,
+                            num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
+    steps = 16 * 16 * 60
+    ckpt = 20
+  else:
+    env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait")
+    ppo_cfg = ppo.PPOConfig(num_envs=4096, unroll_length=20, num_minibatches=8,
+                            num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
+    steps = 50_000_000
+    ckpt = 50
+  net_cfg = networks.NetworkConfig(init_noise_std=0.5)
+  if families:
+    unknown = [f for f in families if f not in terrain.FAMILIES]
+    if unknown:
+      raise ValueError(f"families={unknown!r} is invalid: accepted values are {terrain.FAMILIES}")
+    env_cfg = dataclasses.replace(
+        env_cfg, terrain=dataclasses.replace(env_cfg.terrain, weights={f: 1.0 for f in families}))
+  if variant == "reactive":
+    env_cfg = dataclasses.replace(env_cfg, action_offset="none",
+                                  pmtg=dataclasses.replace(env_cfg.pmtg, action_mode="reactive"))
+  elif variant == "blind":
+    net_cfg = dataclasses.replace(net_cfg, use_lidar=False)
+  elif variant == "sequential":
+    env_cfg = dataclasses.replace(
+        env_cfg, terrain=dataclasses.replace(env_cfg.terrain, schedule="sequential"))
+  elif variant == "single_family":
+    if not families or len(families) != 1:
+      raise ValueError(f"families={families!r} is invalid for variant='single_family': "
+                       "accepted is exactly one family name")
+  elif variant == "curriculum":
+    env_cfg = dataclasses.replace(env_cfg, curriculum=nav_env.CurriculumConfig(enabled=True))
+  if num_envs is not None:
+    if not (isinstance(num_envs, int) and num_envs >= 1):
+      raise ValueError(f"num_envs={num_envs!r} is invalid: accepted range is [1, inf)")
+    ppo_overrides["num_envs"] = num_envs
+  ppo_cfg = dataclasses.replace(ppo_cfg, **ppo_overrides)
+  return TrainConfig(env=env_cfg, net=net_cfg, ppo=ppo_cfg,
+                     num_timesteps=num_timesteps or steps, seed=seed, checkpoint_every=ckpt)
+
+
+# ----------------------------------------------------------------------------
+
+
+class Run:
+  """Environment, trainer and state of one training run."""
+
+  def __init__(self, cfg: TrainConfig):
+    compat.install()
+    self.cfg = cfg
+    self.env = nav_env.NavEnv(cfg.env)
+    self.train_env = nav_env.wrap_for_training(self.env)
+    self.trainer = ppo.Trainer(
+        self.train_env, cfg.ppo, cfg.net, self.env.observation_size, self.env.action_size,
+        extra_fields=("truncation", "episode_done", "episode_metrics"))
+
+  def policy_fn(self, deterministic: bool = True):
+    """``policy(params, obs, key) -> action`` for the rollout API."""
+    make = self.trainer.make_policy
+
+    def policy(params, obs, key):
+      return make(params, deterministic=deterministic)(obs, key)[0]
+    return policy
+
+
+def _checkpoint_tree(state, env_state):
+  return {"train": state, "env": env_state}
+
+
+def _log_line(it, state, metrics, wall, steps_per_s):
+  m = {k: float(np.asarray(v)[0]) for k, v in metrics.items()}
+  eps = m.pop("episodes", 0.0)
+  line = {"iteration": it, "env_steps": int(np.asarray(state.env_steps)[0]), "wall_s": round(wall, 2),
+          "steps_per_s": round(steps_per_s, 1), "episodes": eps}
+  for k, v in m.items():
+    if k.startswith("episode/"):
+      line[k] = (v / eps) if eps > 0 else None
+    else:
+      line[k] = v
+  return line
+
+
+def plot_curve(lines, path):
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  steps = [l["env_steps"] for l in lines]
+  fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+  for ax, key, title in zip(axes, ("reward_mean", "episode/tcr", "episode/success"),
+                            ("reward per step (m/s towards target)", "episode tcr", "success rate")):
+    pts = [(s, l.get(key)) for s, l in zip(steps, lines) if l.get(key) is not None]
+    if pts:
+      ax.plot(*zip(*pts), lw=1.5)
+    ax.set_title(title)
+    ax.set_xlabel("env steps")
+    ax.grid(alpha=0.3)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def evaluate_policy(run: Run, params, seed: int, envs_per_family: int):
+  """Deterministic one-episode-per-env evaluation (``mjx_loco.rollout.evaluate``)."""
+  from mjx_loco import rollout
+  return rollout.evaluate(run.env, run.policy_fn(True), params, jax.random.PRNGKey(seed),
+                          envs_per_family=envs_per_family)
+
+
+def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,
+          evaluate: bool = True, stop_after: Optional[int] = None) -> dict:
+  """Run (or continue) training; returns a summary dict.
+
+  ``stop_after`` ends the process-side loop after that many iterations of
+  this call (used to simulate a killed run in tests); checkpoints are
+  written every ``checkpoint_every`` iterations and at the end.
+  """
+  os.makedirs(out_dir, exist_ok=True)
+  ckpt_dir = os.path.join(resume or out_dir, "checkpoints")
+  start_it = 0
+  if resume is not None:
+    step = checkpoint.latest_step(ckpt_dir)
+    if step is None:
+      raise ValueError(f"resume={resume!r} is invalid: it holds no checkpoint "
+                       f"(looked in {ckpt_dir})")
+    meta = checkpoint.load_meta(ckpt_dir)
+    if checkpoint.config_fingerprint(meta["config"]) != checkpoint.config_fingerprint(cfg.to_json()):
+      raise ValueError(f"resume={resume!r} is invalid: its checkpoint was written with another "
+                       "configuration (accepted: the same preset, variant and flags)")
+    out_dir = resume
+
+  run = Run(cfg)
+  t_compile = time.perf_counter()
+  state, env_state = run.trainer.init(cfg.seed)
+  if resume is not None:
+    restored, meta = checkpoint.load(ckpt_dir, _checkpoint_tree(state, env_state))
+    restored = run.trainer.as_pmapped(compat.shard(restored, run.trainer.devices))
+    state, env_state = restored["train"], restored["env"]
+    start_it = int(meta["iteration"])
+
+  summary = {"config": cfg.to_json(), "out_dir": out_dir}
+  if evaluate and start_it == 0 and cfg.eval_envs_per_family:
+    summary["eval_start"] = evaluate_policy(run, run.trainer.policy_params(state), cfg.seed + 1,
+                                            cfg.eval_envs_per_family)
+
+  writer = _tensorboard(out_dir)
+  lines = _read_lines(os.path.join(out_dir, "metrics.jsonl"), start_it)
+  bar = _progress(cfg.num_iterations, start_it, progress)
+  wall0 = time.perf_counter()
+  it = start_it
+  done_here = 0
+  while it < cfg.num_iterations:
+    t0 = time.perf_counter()
+    state, env_state, metrics = run.trainer.iteration(state, env_state)
+    jax.block_until_ready(metrics)
+    dt = time.perf_counter() - t0
+    it += 1
+    done_here += 1
+    line = _log_line(it, state, metrics, time.perf_counter() - wall0,
+                     cfg.ppo.steps_per_iteration / dt)
+    if it == start_it + 1:
+      line["first_iteration_includes_compile_s"] = round(time.perf_counter() - t_compile, 1)
+    lines.append(line)
+    with open(os.path.join(out_dir, "metrics.jsonl"), "a") as f:
+      f.write(json.dumps(line) + "\n")
+    if writer is not None:
+      for k, v in line.items():
+        if isinstance(v, (int, float)) and v is not None:
+          writer.add_scalar(k.replace("episode/", "episode_"), v, line["env_steps"])
+    bar(line)
+    if it % cfg.checkpoint_every == 0 or it == cfg.num_iterations:
+      checkpoint.save(os.path.join(out_dir, "checkpoints"), it,
+                      _checkpoint_tree(jax.tree_util.tree_map(lambda x: x, state), env_state),
+                      {"iteration": it, "config": cfg.to_json(),
+                       "devices": run.trainer.num_devices})
+    if stop_after is not None and done_here >= stop_after:
+      break
+  if writer is not None:
+    writer.close()
+  summary["iterations"] = it
+  summary["env_steps"] = int(np.asarray(state.env_steps)[0])
+  summary["params"] = run.trainer.policy_params(state)
+  if it >= cfg.num_iterations:
+    plot_curve(lines, os.path.join(out_dir, "curve.png"))
+    if evaluate and cfg.eval_envs_per_family:
+      summary["eval_end"] = evaluate_policy(run, summary["params"], cfg.seed + 1,
+                                            cfg.eval_envs_per_family)
+    with open(os.path.join(out_dir, "eval.json"), "w") as f:
+      json.dump({k: v for k, v in summary.items() if k.startswith("eval")}, f, indent=1,
+                default=_json_default)
+  return summary
+
+
+def load_policy(run_dir: str, cfg: Optional[TrainConfig] = None):
+  """(Run, inference params) of a checkpoint: evaluate it with ``mjx_loco.rollout``."""
+  ckpt_dir = os.path.join(run_dir, "checkpoints")
+  meta = checkpoint.load_meta(ckpt_dir)
+  if cfg is None:
+    raise ValueError("cfg is required: pass the TrainConfig the run used (make_config(...))")
+  if checkpoint.config_fingerprint(meta["config"]) != checkpoint.config_fingerprint(cfg.to_json()):
+    raise ValueError(f"run_dir={run_dir!r} is invalid: written with another configuration")
+  run = Run(cfg)
+  state, env_state = run.trainer.init(cfg.seed)
+  restored, _ = checkpoint.load(ckpt_dir, _checkpoint_tree(state, env_state))
+  restored = compat.shard(restored, run.trainer.devices)
+  return run, run.trainer.policy_params(restored["train"])
+
+
+def _json_default(o):
+  if isinstance(o, (np.ndarray, jnp.ndarray)):
+    return np.asarray(o).tolist()
+  if isinstance(o, (np.floating, np.integer)):
+    return o.item()
+  return str(o)
+
+
+def _read_lines(path, upto):
+  if not os.path.exists(path):
+    return []
+  with open(path) as f:
+    lines = [json.loads(l) for l in f if l.strip()]
+  kept = [l for l in lines if l["iteration"] <= upto]
+  with open(path, "w") as f:  # drop iterations after the checkpoint we resume from
+    f.writelines(json.dumps(l) + "\n" for l in kept)
+  return kept
+
+
+def _tensorboard(out_dir):
+  try:
+    from tensorboardX import SummaryWriter
+  except ImportError:
+    return None
+  return SummaryWriter(os.path.join(out_dir, "tensorboard"))
+
+
+def _progress(total, start, enabled):
+  if not enabled:
+    return lambda line: None
+  from tqdm import tqdm
+  bar = tqdm(total=total, initial=start, unit="it", dynamic_ncols=True, file=sys.stderr)
+
+  def update(line):
+    post = {"steps/s": f"{line['steps_per_s']:,.0f}", "reward": f"{line['reward_mean']:.3f}"}
+    for k, label in (("episode/tcr", "tcr"), ("episode/success", "success")):
+      if line.get(k) is not None:
+        post[label] = f"{line[k]:.2f}"
+    bar.set_postfix(post)
+    bar.update(1)
+  return update
 
 
 def main(argv=None):
-  print(BANNER, file=sys.stderr, flush=True)
-  return demo.main(argv)
+  p = argparse.ArgumentParser(prog="python -m mjx_loco.train", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("--preset", default="cpu", choices=PRESETS,
+                 help="cpu: minutes on 2 cores (flat, tiny grid); gpu: the paper's mix, 4096 envs")
+  p.add_argument("--variant", default="full", choices=VARIANTS,
+                 help="ablation: full, reactive (no PMTG), blind (no LiDAR), sequential, "
+                      "single_family (needs --families NAME), curriculum")
+  p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
+  p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
+  p.add_argument("--seed", type=int, default=0, help="seed of everything random")
+  p.add_argument("--families", default=None,
+                 help=f"comma-separated training families, equal weights (of {', '.join(terrain.FAMILIES)})")
+  p.add_argument("--out", default="runs/train", help="output directory")
+  p.add_argument("--resume", default=None, metavar="DIR",
+                 help="continue the run in DIR (same flags) to its total steps")
+  p.add_argument("--unroll-length", type=int, default=None, help="policy steps per unroll")
+  p.add_argument("--minibatches", type=int, default=None, help="minibatches per epoch")
+  p.add_argument("--epochs", type=int, default=None, help="SGD passes over each batch")
+  p.add_argument("--learning-rate", type=float, default=None, help="Adam learning rate")
+  p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
+  p.add_argument("--no-eval", action="store_true", help="skip the evaluations before and after")
+  p.add_argument("--no-progress", action="store_true", help="no progress bar")
+  p.add_argument("--distributed", action="store_true",
+                 help="call jax.distributed.initialize() first (multi-host; reads the cluster "
+                      "from the environment, e.g. JAX_COORDINATOR_ADDRESS / process ids)")
+  args = p.parse_args(argv)
+  if args.distributed:
+    jax.distributed.initialize()
+  overrides = {k: v for k, v in (("unroll_length", args.unroll_length),
+                                 ("num_minibatches", args.minibatches),
+                                 ("num_updates_per_batch", args.epochs),
+                                 ("learning_rate", args.learning_rate)) if v is not None}
+  families = tuple(args.families.split(",")) if args.families else None
+  cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
+                    **overrides)
+  if args.checkpoint_every is not None:
+    cfg = dataclasses.replace(cfg, checkpoint_every=args.checkpoint_every)
+  print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
+        f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
+        f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)
+  summary = train(cfg, args.out, args.resume, progress=not args.no_progress,
+                  evaluate=not args.no_eval)
+  for key in ("eval_start", "eval_end"):
+    if key in summary:
+      print(key, json.dumps(summary[key], default=_json_default)[:2000])
+  print(f"done: {summary['env_steps']:,} env steps; outputs in {summary['out_dir']}")
+  return 0
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ def test_resume_from_checkpoint_matches_uninterrupted_run(trainer, tmp_path):
   like = {"train": trainer.init(seed=99)[0], "env": trainer.init(seed=99)[1]}
   restored, meta = checkpoint.load(str(tmp_path), like)
   assert meta["iteration"] == 2
-  restored = compat.shard(restored, jax.local_devices())
+  restored = trainer.as_pmapped(compat.shard(restored, jax.local_devices()))
   s_res, _, _ = _run(trainer, restored["train"], restored["env"], 2)
   jax.tree_util.tree_map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
                          full, jax.tree_util.tree_map(np.asarray, s_res.params))
