@@ -146,13 +146,9 @@ class Run:
         self.train_env, cfg.ppo, cfg.net, self.env.observation_size, self.env.action_size,
         extra_fields=("truncation", "episode_done", "episode_metrics"))
 
-  def policy_fn(self, deterministic: bool = True):
-    """``policy(params, obs, key) -> action`` for the rollout API."""
-    make = self.trainer.make_policy
-
-    def policy(params, obs, key):
-      return make(params, deterministic=deterministic)(obs, key)[0]
-    return policy
+    from mjx_loco import rollout
+    # one policy object per run: the rollout API caches its compilations by it
+    self.policy = rollout.brax_policy(self.trainer.make_policy)
 
 
 def _checkpoint_tree(state, env_state):
@@ -191,11 +187,17 @@ def plot_curve(lines, path):
   plt.close(fig)
 
 
-def evaluate_policy(run: Run, params, seed: int, envs_per_family: int):
-  """Deterministic one-episode-per-env evaluation (``mjx_loco.rollout.evaluate``)."""
+def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
+  """Deterministic one-episode-per-env evaluation (``mjx_loco.rollout.evaluate``):
+  the trained policy and, beside it, the open-loop TG baseline on the same tasks."""
   from mjx_loco import rollout
-  return rollout.evaluate(run.env, run.policy_fn(True), params, jax.random.PRNGKey(seed),
-                          envs_per_family=envs_per_family)
+  key = jax.random.PRNGKey(seed)
+  policy = rollout.evaluate(run.env, run.policy, params, key, envs_per_family=envs_per_family,
+                            deterministic=True, verbose=False)
+  base_policy, base_params = rollout.open_loop_policy(run.env)
+  baseline = rollout.evaluate(run.env, base_policy, base_params, key,
+                              envs_per_family=envs_per_family, verbose=False)
+  return {"policy": policy.table, "open_loop_tg": baseline.table}
 
 
 def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,

@@ -5,18 +5,13 @@ import os
 import numpy as np
 import pytest
 
-from mjx_loco import demo, render, train
+from mjx_loco import demo, render
 
 
 def test_demo_runs_and_nobody_falls(capsys):
   assert demo.main(["--envs", "2", "--seconds", "2", "--size", "2.0"]) == 0
   out = capsys.readouterr().out
   assert "0 of 2 robots fell" in out and "physics steps/s" in out
-
-
-def test_train_says_it_is_not_training_yet(capsys):
-  assert train.main(["--envs", "2", "--seconds", "2", "--size", "2.0"]) == 0  # same shapes: cached
-  assert "NOT IMPLEMENTED YET" in capsys.readouterr().err
 
 
 def test_demo_rejects_bad_flags():
