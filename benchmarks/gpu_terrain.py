@@ -72,6 +72,11 @@ def _peak_bytes():
     return None
 
 
+def _log(report: dict, prefix: str) -> None:
+  """Print a section's figures as they come (a long run may be cut short)."""
+  print(json.dumps({k: v for k, v in report.items() if k.startswith(prefix)}), flush=True)
+
+
 def physics_env_step(cfg: terrain.TerrainConfig, tasks: terrain.Task, reps: int):
   """Seconds of one paper-preset policy step of the batch on its own terrains."""
   physics = robot.physics_preset("paper")
@@ -111,6 +116,7 @@ def run(report: dict, quick: bool) -> None:
                 mixed_repaired_fraction=float(np.mean(tasks.repaired)),
                 mixed_feasible_fraction=float(np.mean(tasks.feasible)),
                 mixed_peak_bytes=_peak_bytes())
+  _log(report, "mixed")
   del tasks
 
   pool = jax.jit(lambda k: terrain.make_task_pool(k, cfg, num_envs, chunk=chunk))
@@ -122,6 +128,7 @@ def run(report: dict, quick: bool) -> None:
                 pool_feasible_fraction=float(np.mean(tasks.feasible)),
                 pool_repaired_by_family={n: float(rep[fam == i].mean()) for i, n in
                                          enumerate(terrain.FAMILIES) if np.any(fam == i)})
+  _log(report, "pool")
 
   check = jax.jit(jax.vmap(lambda h, s, g: (terrain.path_check(cfg, h, s, g),
                                             terrain.reachable_nodes(cfg, h, s)[2])))
@@ -130,6 +137,7 @@ def run(report: dict, quick: bool) -> None:
   report.update(path_check_compile_s=c, path_check_s=t, path_check_per_env_s=t / num_envs,
                 path_check_sweeps_max=int(np.max(sweeps)),
                 path_check_sweeps_mean=float(np.mean(sweeps)))
+  _log(report, "path_check")
 
   # The environment's pool refresh: a chunk of one family chosen by a traced scalar.
   chunk_fn = jax.jit(lambda k, f: terrain.sample_tasks(k, cfg, chunk_envs, family=f))
@@ -143,6 +151,7 @@ def run(report: dict, quick: bool) -> None:
   report.update(one_family_chunk_envs=chunk_envs, one_family_chunk_compile_s=first_c,
                 one_family_chunk_s=per_family, one_family_chunk_mean_s=chunk_mean,
                 one_family_per_env_mean_s=chunk_mean / chunk_envs)
+  _log(report, "one_family")
 
   try:
     c, step_s = physics_env_step(cfg, tasks, reps)
