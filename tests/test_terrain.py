@@ -527,7 +527,8 @@ def test_d0_bearing_and_yaw_distributions(mixed):
   delta = task.target[:, :2] - task.start[:, :2]
   d0 = np.linalg.norm(delta, axis=1)
   np.testing.assert_allclose(d0, task.d0, atol=1e-4)
-  assert stats.kstest(d0, stats.uniform(COARSE.d0.lo, COARSE.d0.hi - COARSE.d0.lo).cdf).pvalue > 1e-3
+  d0_law = stats.uniform(COARSE.d0.lo, COARSE.d0.hi - COARSE.d0.lo)
+  assert stats.kstest(d0, d0_law.cdf).pvalue > 1e-3
   bearing = np.angle(np.exp(1j * (np.arctan2(delta[:, 1], delta[:, 0]) - task.yaw)))
   np.testing.assert_allclose(np.exp(1j * bearing), np.exp(1j * task.bearing), atol=1e-4)
   uniform = stats.uniform(-np.pi, 2 * np.pi).cdf
@@ -607,7 +608,8 @@ def settle_mjx():
   @jax.jit
   def settle(hfield, qpos):
     d = robot.reset_data(mx, hfield, qpos)
-    d = jax.lax.fori_loop(0, 100, lambda i, d: robot.physics_step(mx, d, hfield, target, physics), d)
+    step = lambda i, d: robot.physics_step(mx, d, hfield, target, physics)  # noqa: E731
+    d = jax.lax.fori_loop(0, 100, step, d)  # 1 s at 100 Hz
     return d.qpos, robot.foot_positions(d)
 
   return physics, settle
@@ -674,7 +676,8 @@ BAD = [
      "families.obstacles.height.hi", "z_max=2"),
     (dict(families=dataclasses.replace(T.FamilyBounds(), holes=T.HolesBounds(depth=B(0.1, 1.5)))),
      "families.holes.depth.hi", "-z_min=1"),
-    (dict(families=dataclasses.replace(T.FamilyBounds(), rugged=T.RuggedBounds(relief=B(0.1, 5.0)))),
+    (dict(families=dataclasses.replace(T.FamilyBounds(),
+                                       rugged=T.RuggedBounds(relief=B(0.1, 5.0)))),
      "families.rugged.relief.hi", "accepted range"),
     (dict(families=dataclasses.replace(T.FamilyBounds(), holes=T.HolesBounds(count=B(2, 3.5)))),
      "families.holes.count.hi", "integers"),
