@@ -95,17 +95,22 @@ Brax's AutoResetWrapper restores each environment's FIRST state (the same
 terrain forever). Ours gives every finished environment a new task drawn from
 a task pool carried in the state, and leaves unfinished environments
 bit-identical (they are not written). Why a pool: a task costs a terrain
-generation with a path check, an ``mjx.forward`` and a LiDAR scan, far more
+generation with a path check, start kinematics and a LiDAR scan, far more
 than the reset itself; and copying every environment's terrain on every step
 (a ``jnp.where`` over all of them, 362 kB each on the default grid) would cost
 more than 5% of a step. So:
 
-* The pool holds ``pool_size`` ready tasks (terrain, start Data after
-  ``mjx.forward``, noise-free first LiDAR ranges). Every step regenerates one
-  chunk of ``pool_refresh`` slots, cycling through the pool, with one
-  family's generator (a scalar ``lax.switch``: one family evaluated); slot
-  families follow the terrain weights (``terrain.pool_family_counts`` over
-  chunks). A slot is regenerated every ``pool_size / pool_refresh`` steps.
+* The pool holds ``pool_size`` ready tasks (terrain, start Data
+  (``start_data``), noise-free first LiDAR ranges). Every
+  ``pool_refresh_interval`` steps one chunk of ``pool_refresh`` slots is
+  regenerated (a batch-level ``lax.cond``: the other steps skip it), cycling
+  through the pool, with one family's generator (a scalar ``lax.switch``: one
+  family evaluated); slot families follow the terrain weights
+  (``terrain.pool_family_counts`` over chunks). A slot is regenerated every
+  ``pool_size / pool_refresh * pool_refresh_interval`` steps. Why chunks at an
+  interval: a generation is a chain of small dependent kernels (the path
+  check's and the ray cast's while loops) whose latency, not work, would be
+  paid on every step.
 * A finished environment draws a slot of its curriculum level uniformly
   (never the slot it just used) with its own key; the start state, first
   scan (fresh noise) and observation are gathered from the slot.
@@ -318,8 +323,11 @@ class EnvConfig:
     privileged_obs: add the 'privileged' observation (module doc).
     privileged_scan_size, privileged_scan_spacing: its height grid.
     pool_size: tasks in the fresh-task pool (per device), a multiple of
-      ``curriculum.num_levels * pool_refresh``.
-    pool_refresh: pool slots regenerated per step (one chunk, one family).
+      ``curriculum.num_levels * pool_refresh``; None: ``num_levels *
+      pool_refresh * max(active families, ceil(16 / num_levels))`` (512
+      without a curriculum, 3840 with 10 levels), see ``pool_slots``.
+    pool_refresh: pool slots regenerated at a time (one chunk, one family).
+    pool_refresh_interval: policy steps between chunk regenerations.
     reset_capacity: fraction of the batch reset per scatter round; more
       finished envs in one step take more rounds (module doc).
   """
@@ -344,8 +352,9 @@ class EnvConfig:
   privileged_obs: bool = False
   privileged_scan_size: int = 7
   privileged_scan_spacing: float = 0.15
-  pool_size: int = 512
-  pool_refresh: int = 8
+  pool_size: Optional[int] = None
+  pool_refresh: int = 32
+  pool_refresh_interval: int = 10
   reset_capacity: float = 0.0625
 
   def __post_init__(self):
@@ -380,10 +389,12 @@ class EnvConfig:
     _check_int("privileged_scan_size", self.privileged_scan_size, 1, 64)
     _check_real("privileged_scan_spacing", self.privileged_scan_spacing, 0.0, 2.0, lo_open=True)
     _check_int("pool_refresh", self.pool_refresh, 1)
-    _check_int("pool_size", self.pool_size, 2)
-    per_level = self.pool_size // self.curriculum.num_levels
+    _check_int("pool_refresh_interval", self.pool_refresh_interval, 1)
+    if self.pool_size is not None:
+      _check_int("pool_size", self.pool_size, 2)
+    per_level = self.pool_slots // self.curriculum.num_levels
     unit = self.curriculum.num_levels * self.pool_refresh
-    if self.pool_size % unit or per_level < 2:
+    if self.pool_slots % unit or per_level < 2:
       raise _err("pool_size", self.pool_size,
                  f"multiples of curriculum.num_levels * pool_refresh = {unit} with at least "
                  "2 slots per level")
@@ -398,6 +409,15 @@ class EnvConfig:
   @property
   def grid(self) -> GridConfig:
     return self.terrain.grid
+
+  @property
+  def pool_slots(self) -> int:
+    """The pool size in effect (``pool_size``, or its default when None)."""
+    if self.pool_size is not None:
+      return self.pool_size
+    levels = self.curriculum.num_levels
+    return levels * self.pool_refresh * max(len(self.terrain.active_families),
+                                            -(-16 // levels))
 
   @property
   def control_dt(self) -> float:
@@ -442,7 +462,7 @@ def env_preset(name: str, **overrides) -> EnvConfig:
   100 Hz policy. ``tiny``: a CPU test/smoke configuration with every feature
   on at toy size -- ``tiny_terrain()``, fast physics, a 16 x 8 LiDAR, the
   curriculum (3 levels), the privileged observation, a 24-task pool
-  refreshed 2 slots per step, a reset capacity of a quarter of the batch.
+  refreshed 2 slots every 2 steps, a reset capacity of a quarter of the batch.
   """
   if name == "paper":
     base = EnvConfig()
@@ -452,7 +472,8 @@ def env_preset(name: str, **overrides) -> EnvConfig:
     base = EnvConfig(terrain=tiny_terrain(), physics=robot.physics_preset("fast"),
                      lidar=lidar.LidarConfig(channels=16, azimuths=8),
                      curriculum=CurriculumConfig(enabled=True, levels=3),
-                     privileged_obs=True, pool_size=24, pool_refresh=2, reset_capacity=0.25)
+                     privileged_obs=True, pool_size=24, pool_refresh=2,
+                     pool_refresh_interval=2, reset_capacity=0.25)
   else:
     raise ValueError(f"preset={name!r} is invalid: accepted values are {PRESETS}")
   return dataclasses.replace(base, **overrides)
@@ -488,7 +509,7 @@ class PreparedTask(NamedTuple):
   task: TaskState
   hfield: jax.Array          # (nrow * ncol,) MuJoCo hfield data in [0, 1]
   pyramid: lidar.HeightPyramid
-  data: mjx.Data             # at the start pose, after mjx.forward on this terrain
+  data: mjx.Data             # at the start pose, kinematics on this terrain (start_data)
   ranges: jax.Array          # noise-free first LiDAR ranges (num_rays,), inf = miss
 
 
@@ -505,6 +526,23 @@ def _task_state(task: terrain.Task, level, slot) -> TaskState:
                    key=task.key, start=task.start, yaw=task.yaw, target=task.target,
                    d0=task.d0, params=task.params,
                    slot=jnp.asarray(slot, jnp.int32) + jnp.zeros_like(task.family))
+
+
+def start_data(mx: mjx.Model, hfield: jax.Array, qpos: jax.Array) -> mjx.Data:
+  """MJX data at rest at ``qpos`` with kinematics only (poses of bodies,
+  geoms, sites: all an episode start reads).
+
+  ``robot.reset_data`` runs a full ``mjx.forward`` (collisions, constraint
+  solve); the first physics substep runs it again from qpos/qvel anyway, so
+  the trajectory is bit-identical either way (checked over 20 policy steps
+  on rugged terrain) and kinematics compiles ~4x faster (it is compiled
+  into every program that regenerates pool tasks). Contacts, constraint and
+  CoM fields are zeros until that first substep.
+  """
+  m = robot.with_terrain(mx, hfield)
+  d = mjx.make_data(m)
+  d = d.replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=jnp.zeros_like(d.ctrl))
+  return mjx.kinematics(m, d)
 
 
 def _wrap_angle(a):
@@ -664,7 +702,7 @@ class NavEnv(Env):
       pyramid = lidar.build_pyramid(grid, hfield)
       qpos = robot.standing_qpos(task.start[0], task.start[1],
                                  task.start[2] + cfg.spawn_height_margin, task.yaw, pose)
-      data = robot.reset_data(self.mx, hfield, qpos)
+      data = start_data(self.mx, hfield, qpos)
       ranges = lidar.ranges(cfg.lidar, grid, self.mx, data, hfield, pyramid)
       return PreparedTask(_task_state(task, lvl, slt), hfield, pyramid, data, ranges)
 
@@ -1008,10 +1046,11 @@ class FreshTaskAutoReset(Wrapper):
     tc = cfg.terrain
     cc = cfg.curriculum
     self.levels = cc.num_levels
-    self.pool_size = cfg.pool_size
+    self.pool_size = cfg.pool_slots
     self.chunk = cfg.pool_refresh
-    self.slots_per_level = cfg.pool_size // self.levels
-    self.num_chunks = cfg.pool_size // self.chunk
+    self.refresh_interval = cfg.pool_refresh_interval
+    self.slots_per_level = self.pool_size // self.levels
+    self.num_chunks = self.pool_size // self.chunk
     chunks_per_level = self.slots_per_level // self.chunk
     self.level_difficulty = cc.level_difficulties(tc.difficulty)
     self.active = tc.active_families
@@ -1088,9 +1127,10 @@ class FreshTaskAutoReset(Wrapper):
                          family_now=jnp.where(pool.sequential, fi, -1).astype(jnp.int32))
 
   def refresh_pool(self, pool: TaskPool, batch_step) -> TaskPool:
-    """One step's pool upkeep: the next chunk; the whole pool when the
-    sequential schedule has moved to a new family (a true ``lax.cond`` at
-    batch level: that happens once per family period)."""
+    """One step's pool upkeep (a batch-level ``lax.switch``, so only the
+    branch taken runs): the whole pool when the sequential schedule has just
+    moved to a new family (once per family period), the next chunk every
+    ``pool_refresh_interval`` steps, else nothing."""
     fi = self.sequential_index(pool, batch_step)
 
     def one_chunk(pool):
@@ -1098,7 +1138,10 @@ class FreshTaskAutoReset(Wrapper):
       return pool._replace(cursor=(pool.cursor + 1) % self.num_chunks)
 
     switched = pool.sequential & (fi != pool.family_now)
-    return jax.lax.cond(switched, lambda p: self._fill_pool(p, batch_step), one_chunk, pool)
+    due = jnp.asarray(batch_step) % self.refresh_interval == 0
+    branch = jnp.where(switched, 2, jnp.where(due, 1, 0))
+    return jax.lax.switch(branch, [lambda p: p, one_chunk,
+                                   lambda p: self._fill_pool(p, batch_step)], pool)
 
   def _empty_pool(self, key, num_envs: int) -> TaskPool:
     nav = self.nav

@@ -113,6 +113,9 @@ def test_config_errors_name_the_field():
     E.wrap_for_training(E.NavEnv(E.env_preset("tiny")), 100, action_repeat=2)
   with pytest.raises(ValueError, match="preset='huge'"):
     E.env_preset("huge")
+  # The default pool fits any curriculum: levels x refresh x enough chunks.
+  assert E.EnvConfig().pool_slots == 512
+  assert E.EnvConfig(curriculum=E.CurriculumConfig(enabled=True)).pool_slots == 3840
 
 
 def test_registered_with_brax():
@@ -325,7 +328,11 @@ def test_fresh_task_and_untouched_others(started, step_fn, stand, finished, roun
   before, after = started.info, a1.info
   for i in finished:
     assert not np.array_equal(np.asarray(before["task"].key[i]), np.asarray(after["task"].key[i]))
-    assert not np.array_equal(np.asarray(before["hfield"][i]), np.asarray(after["hfield"][i]))
+    # A new terrain, unless both are flat (H = 0 is the same terrain).
+    both_flat = (int(before["task"].family[i]) == int(after["task"].family[i])
+                 == terrain.FAMILY_ID["flat"])
+    assert both_flat or not np.array_equal(np.asarray(before["hfield"][i]),
+                                           np.asarray(after["hfield"][i]))
     assert not np.allclose(np.asarray(before["task"].start[i]), np.asarray(after["task"].start[i]))
     assert not np.allclose(np.asarray(before["task"].target[i]),
                            np.asarray(after["task"].target[i]))

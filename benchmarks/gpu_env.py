@@ -1,0 +1,161 @@
+"""GPU benchmark of the navigation env step and its fresh-task auto-reset (issue 6).
+
+``run(report, quick)`` measures, for each batch size (1024 to 16384 envs,
+the ``paper`` preset: default 301 x 301 grid, default 16 x 32 LiDAR every 10
+policy steps, 1 kHz physics x 10 per policy step, random actions):
+
+* ``plain``: ``BatchEpisodeWrapper`` alone (env step, no reset, no pool);
+* ``pool_only``: ``wrap_for_training`` with no episode ending (the pool's
+  per-step chunk refresh, zero reset rounds);
+* ``resets``: ``wrap_for_training`` with episodes capped at
+  ``episode_length`` steps and staggered, so num_envs / episode_length envs
+  get a new task every step (plus whatever falls under random actions);
+
+env steps/s, physics steps/s, simulated seconds per second, peak device
+memory per env (``memory_stats()['peak_bytes_in_use']``, None where the
+backend does not report it), and the overhead of the auto-reset over the
+plain step. Each variant is a jitted ``lax.scan`` of ``steps`` policy steps,
+called twice: the first call's time (compile + one run) is reported
+separately as ``compile_s``; rates come from the second.
+
+``quick=True``: toy sizes on the ``tiny`` grid and physics with the paper
+preset's LiDAR, pool upkeep and reset capacity (a CPU smoke run). On its own::
+
+    python benchmarks/gpu_env.py [--quick] [--sizes 1024,8192] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from mjx_loco import env as E  # noqa: E402
+from mjx_loco import lidar  # noqa: E402
+
+
+def _peak_bytes():
+  try:
+    stats = jax.devices()[0].memory_stats() or {}
+  except Exception:  # CPU backends may not report
+    stats = {}
+  return stats.get("peak_bytes_in_use")
+
+
+def _unroll(env_step, steps, action_size):
+  """jit(scan) of ``steps`` env steps with uniform random actions in [-1, 1]."""
+  def run(state, key):
+    def body(state, k):
+      a = jax.random.uniform(k, (state.done.shape[0], action_size), minval=-1.0, maxval=1.0)
+      state = env_step(state, a)
+      return state, (state.done.sum(), state.info.get("reset_rounds", jnp.int32(0)))
+    state, (dones, rounds) = jax.lax.scan(body, state, jax.random.split(key, steps))
+    return state, dones.sum(), rounds.sum()
+  return jax.jit(run)
+
+
+def _time(fn, *args):
+  t0 = time.perf_counter()
+  out = fn(*args)
+  jax.block_until_ready(out)
+  return time.perf_counter() - t0, out
+
+
+def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int) -> dict:
+  nav = E.NavEnv(cfg)
+  fresh = E.wrap_for_training(nav, episode_length)
+  never = E.wrap_for_training(nav, None)
+  keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+  reset_s, state = _time(jax.jit(fresh.reset), keys)
+  # Stagger the episodes: num_envs / episode_length finish on every step.
+  state = state.replace(info=dict(state.info, steps=jnp.arange(num_envs, dtype=jnp.int32)
+                                  % episode_length))
+  # 'never': no task ends by time (the per-task limits are far away).
+  calm = state.replace(info=dict(state.info, steps=jnp.zeros((num_envs,), jnp.int32)))
+  variants = (("plain", fresh.env.step, calm), ("pool_only", never.step, calm),
+              ("resets", fresh.step, state))
+  physics = cfg.physics
+  out = dict(num_envs=num_envs, policy_steps=steps, episode_length=episode_length,
+             grid=f"{cfg.grid.nrow}x{cfg.grid.ncol}@{cfg.grid.cell}",
+             lidar=f"{cfg.lidar.channels}x{cfg.lidar.azimuths}/{cfg.lidar.refresh_interval}",
+             physics_dt=physics.physics_dt, action_repeat=physics.action_repeat,
+             pool_size=cfg.pool_slots, pool_refresh=cfg.pool_refresh,
+             reset_compile_plus_run_s=round(reset_s, 2))
+  for name, step, init in variants:
+    fn = _unroll(step, steps, nav.action_size)
+    compile_s, _ = _time(fn, init, jax.random.PRNGKey(1))
+    run_s, (_, dones, rounds) = _time(fn, init, jax.random.PRNGKey(2))
+    env_sps = num_envs * steps / run_s
+    out[name] = dict(compile_plus_first_run_s=round(compile_s, 2), run_s=round(run_s, 4),
+                     env_steps_per_s=round(env_sps), physics_steps_per_s=round(
+                         env_sps * physics.action_repeat),
+                     sim_seconds_per_s=round(env_sps * physics.control_dt, 1),
+                     episodes_ended=int(dones), reset_rounds=int(rounds))
+  plain = out["plain"]["run_s"]
+  out["pool_refresh_overhead"] = round(out["pool_only"]["run_s"] / plain - 1.0, 4)
+  out["auto_reset_overhead"] = round(out["resets"]["run_s"] / plain - 1.0, 4)
+  peak = _peak_bytes()
+  out["peak_bytes"] = peak
+  out["peak_bytes_per_env"] = round(peak / num_envs) if peak else None
+  return out
+
+
+def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100) -> None:
+  """Fill ``report`` (the gpu_suite section dict); see the module doc."""
+  if quick:
+    # The tiny grid and fast physics, with the paper preset's LiDAR, pool
+    # upkeep rate (a chunk every 10 steps) and reset capacity.
+    cfg = E.env_preset("tiny", lidar=lidar.LidarConfig(), curriculum=E.CurriculumConfig(),
+                       privileged_obs=False, pool_size=48, pool_refresh=8,
+                       pool_refresh_interval=10, reset_capacity=0.0625)
+    sizes = sizes or [4, 8]
+    steps = steps or 4
+    episode_length = min(episode_length, 8)
+  else:
+    cfg = E.env_preset("paper")
+    sizes = sizes or [1024, 4096, 8192, 16384]
+    steps = steps or 20
+  report["device"] = str(jax.devices()[0])
+  report["preset"] = "tiny grid/physics, paper lidar/pool" if quick else "paper"
+  rows = []
+  for n in sizes:
+    try:
+      rows.append(measure(cfg, n, steps, episode_length))
+    except Exception as e:  # e.g. out of memory at the largest size: record it
+      rows.append(dict(num_envs=n, error=f"{type(e).__name__}: {str(e)[:500]}"))
+    print(json.dumps(dict(kind="env", **rows[-1])), flush=True)
+  report["rows"] = rows
+  ok = [r for r in rows if "error" not in r]
+  if ok:
+    report["auto_reset_overhead_max"] = max(r["auto_reset_overhead"] for r in ok)
+    report["env_steps_per_s_max"] = max(r["resets"]["env_steps_per_s"] for r in ok)
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("--quick", action="store_true", help="toy sizes (CPU smoke run)")
+  p.add_argument("--sizes", default=None, help="comma-separated env counts")
+  p.add_argument("--steps", type=int, default=None, help="policy steps per timed call")
+  p.add_argument("--episode-length", type=int, default=100,
+                 help="episode cap of the 'resets' variant (resets per step = envs / this)")
+  p.add_argument("--json", default=None, help="write the report here")
+  args = p.parse_args(argv)
+  sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else None
+  report = {}
+  run(report, args.quick, sizes, args.steps, args.episode_length)
+  if args.json:
+    with open(args.json, "w") as f:
+      json.dump(report, f, indent=1)
+  return report
+
+
+if __name__ == "__main__":
+  main()

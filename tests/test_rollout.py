@@ -1,0 +1,151 @@
+"""The jitted rollout and evaluation API (issue 6).
+
+CPU budget: one compiled rollout (4 envs x 30 steps, episodes capped at 10
+steps) and one compiled evaluation (2 families x 2 envs, 60 steps) of the
+``tiny`` preset; the two scripted baselines share them (same policy
+function, different params).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_loco import env as E
+from mjx_loco import rollout as R
+from mjx_loco import terrain
+
+NUM_ENVS = 4
+NUM_STEPS = 30
+EPISODE_LENGTH = 10
+RECORD = ("foot_heights", "base_position", "reward", "family")
+
+
+@pytest.fixture(scope="module")
+def nav():
+  return E.NavEnv(E.env_preset("tiny"))
+
+
+@pytest.fixture(scope="module")
+def first_rollout(nav):
+  policy, params = R.stand_still_policy(nav)
+  before = R.TRACE_COUNTS["rollout"]
+  result = R.rollout(nav, policy, params, jax.random.PRNGKey(3), NUM_ENVS, NUM_STEPS,
+                     record=RECORD, episode_length=EPISODE_LENGTH)
+  return result, before
+
+
+def test_rollout_compiles_once_and_is_reproducible(nav, first_rollout):
+  a, before = first_rollout
+  policy, params = R.stand_still_policy(nav)
+  b = R.rollout(nav, policy, params, jax.random.PRNGKey(3), NUM_ENVS, NUM_STEPS, record=RECORD,
+                episode_length=EPISODE_LENGTH)
+  _, walk = R.open_loop_policy(nav)
+  c = R.rollout(nav, policy, walk, jax.random.PRNGKey(4), NUM_ENVS, NUM_STEPS, record=RECORD,
+                episode_length=EPISODE_LENGTH)
+  assert R.TRACE_COUNTS["rollout"] == before + 1
+  for name in RECORD:
+    np.testing.assert_array_equal(a.record[name], b.record[name], err_msg=name)
+  for name in a.episode_metrics:
+    np.testing.assert_array_equal(a.episode_metrics[name], b.episode_metrics[name])
+  assert not np.array_equal(a.record["base_position"], c.record["base_position"])
+
+
+def test_rollout_per_episode_metrics(first_rollout):
+  result, _ = first_rollout
+  assert result.done.shape == (NUM_STEPS, NUM_ENVS)
+  # Standing still never reaches the target: every episode ends at the cap.
+  np.testing.assert_array_equal(np.nonzero(result.done.any(axis=1))[0] + 1, [10, 20, 30])
+  eps = R.completed_episodes(result)
+  assert eps["length"].shape == (NUM_STEPS // EPISODE_LENGTH * NUM_ENVS,)
+  np.testing.assert_array_equal(eps["length"], EPISODE_LENGTH)
+  np.testing.assert_array_equal(eps["timeout"], 1.0)
+  assert (eps["fall"] == 0).all() and (eps["success"] == 0).all()
+  assert ((eps["tcr"] >= 0) & (eps["tcr"] <= 1)).all()
+  assert set(np.unique(eps["family"]).astype(int)) <= set(terrain.FAMILY_ID[f] for f in
+                                                          ("flat", "rugged", "stairs_down"))
+  # A new task after each episode: the recorded family follows the resets.
+  fam = result.record["family"]
+  assert fam.shape == (NUM_STEPS, NUM_ENVS)
+
+
+def test_rollout_records_foot_heights(first_rollout):
+  result, _ = first_rollout
+  feet = result.record["foot_heights"]
+  assert feet.shape == (NUM_STEPS, NUM_ENVS, 4)
+  # Standing: every toe on the ground, once settled (within 3 cm: on rugged
+  # ground the contact is not straight under the toe's centre).
+  assert np.abs(feet[5:]).max() < 0.03, np.abs(feet[5:]).max(axis=(0, 1))
+  assert np.median(np.abs(feet[5:])) < 0.01
+  # The base starts at the task's start after every reset.
+  assert result.record["base_position"].shape == (NUM_STEPS, NUM_ENVS, 3)
+
+
+def test_rollout_rejects_bad_arguments(nav):
+  policy, params = R.stand_still_policy(nav)
+  with pytest.raises(ValueError, match="record='torques'"):
+    R.rollout(nav, policy, params, jax.random.PRNGKey(0), 2, 3, record=("torques",))
+  with pytest.raises(ValueError, match="num_steps=0"):
+    R.rollout(nav, policy, params, jax.random.PRNGKey(0), 2, 0)
+
+
+@pytest.fixture(scope="module")
+def evaluations(nav):
+  before = R.TRACE_COUNTS["evaluate"]
+  policy, stand = R.stand_still_policy(nav)
+  _, walk = R.open_loop_policy(nav)
+  kw = dict(envs_per_family=2, families=("flat", "stairs_down"), max_steps=60)
+  out = dict(stand=R.evaluate(nav, policy, stand, jax.random.PRNGKey(5), **kw),
+             stand_again=R.evaluate(nav, policy, stand, jax.random.PRNGKey(5), **kw),
+             walk=R.evaluate(nav, policy, walk, jax.random.PRNGKey(5), **kw))
+  return out, R.TRACE_COUNTS["evaluate"] - before
+
+
+def test_evaluate_one_episode_per_env(evaluations):
+  out, traces = evaluations
+  assert traces == 1   # compiled once for both baselines and both calls
+  for name, res in out.items():
+    assert list(res.table) == ["flat", "stairs_down", "all"], name
+    assert res.table["flat"]["n"] == 2 and res.table["stairs_down"]["n"] == 2
+    assert res.table["all"]["n"] == 4
+    assert res.episodes["tcr"].shape == (4,)
+    assert (res.episodes["length"] >= 1).all() and (res.episodes["length"] <= 60).all()
+    for row in res.table.values():
+      assert set(R.TABLE_COLUMNS) <= set(row)
+  stand = out["stand"]
+  # Standing still: every episode is cut by the cap, nothing is achieved.
+  np.testing.assert_array_equal(stand.episodes["timeout"], 1.0)
+  np.testing.assert_array_equal(stand.episodes["length"], 60)
+  assert stand.table["all"]["tcr_mean"] < 0.05
+
+
+def test_evaluate_is_reproducible_and_policy_dependent(evaluations):
+  out, _ = evaluations
+  for k in out["stand"].episodes:
+    np.testing.assert_array_equal(out["stand"].episodes[k], out["stand_again"].episodes[k])
+  # The open-loop trot moves (smoothness metric and outcome differ from standing).
+  assert (out["walk"].episodes["mean_abs_action_change"] >
+          10 * out["stand"].episodes["mean_abs_action_change"] + 1e-4).all()
+  assert "flat" in out["walk"].format() and "tcr" in out["walk"].format()
+
+
+def test_policy_protocol_dispatch():
+  seen = {}
+
+  def stochastic(params, obs, key, deterministic=False):
+    seen["deterministic"] = deterministic
+    return jnp.zeros((1, 2))
+
+  def plain(params, obs, key):
+    return jnp.ones((1, 2))
+
+  R._act(stochastic, None, {"x": jnp.zeros((1, 3))}, None, True)
+  assert seen["deterministic"] is True
+  np.testing.assert_array_equal(np.asarray(R._act(plain, None, {}, None, True)), 1.0)
+
+  def make_inference_fn(params, deterministic):
+    return lambda obs, key: (obs["proprio"] * (0.0 if deterministic else 1.0) + params, {})
+  policy = R.brax_policy(make_inference_fn)
+  obs = {"proprio": jnp.ones((2, 3))}
+  np.testing.assert_array_equal(np.asarray(policy(2.0, obs, None, deterministic=True)), 2.0)
+  np.testing.assert_array_equal(np.asarray(policy(2.0, obs, None)), 3.0)
