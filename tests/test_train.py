@@ -1,0 +1,119 @@
+"""Training on the real environment, at toy size: runs, resumes, changes
+terrains as episodes end, loads into the rollout API; bad settings fail early."""
+
+import dataclasses
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_loco import rollout, train
+
+STEPS_PER_IT = 4 * 8
+
+
+def tiny_config(**kw):
+  cfg = train.make_config("cpu", num_envs=4, num_timesteps=STEPS_PER_IT * 4, unroll_length=8,
+                          num_minibatches=2, num_updates_per_batch=1, **kw)
+  # short episodes, so tasks change within a few iterations
+  env = dataclasses.replace(cfg.env, max_episode_steps=10)
+  return dataclasses.replace(cfg, env=env, checkpoint_every=2, eval_envs_per_family=2)
+
+
+CFG = tiny_config()
+
+
+def _params(summary):
+  return [np.asarray(x) for x in jax.tree_util.tree_leaves(summary["params"])]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+  out = str(tmp_path_factory.mktemp("full"))
+  return out, train.train(CFG, out, progress=False, evaluate=False)
+
+
+def test_tiny_run_writes_metrics_curve_and_checkpoints(full_run):
+  out, summary = full_run
+  assert summary["iterations"] == 4 and summary["env_steps"] == 4 * STEPS_PER_IT
+  lines = [json.loads(l) for l in open(os.path.join(out, "metrics.jsonl"))]
+  assert [l["iteration"] for l in lines] == [1, 2, 3, 4]
+  assert all(np.isfinite(l["total_loss"]) for l in lines)
+  assert sum(l["episodes"] for l in lines) > 0  # 10-step episodes ended
+  assert os.path.getsize(os.path.join(out, "curve.png")) > 1000
+  assert sorted(os.listdir(os.path.join(out, "checkpoints"))) == ["2", "4"]
+  assert any(f.startswith("events") for f in os.listdir(os.path.join(out, "tensorboard")))
+
+
+def test_killed_and_resumed_run_matches_uninterrupted(full_run, tmp_path):
+  _, full = full_run
+  out = str(tmp_path / "killed")
+  first = train.train(CFG, out, progress=False, evaluate=False, stop_after=3)
+  assert first["iterations"] == 3  # killed after its first checkpoint (iteration 2)
+  resumed = train.train(CFG, out, resume=out, progress=False, evaluate=False)
+  assert resumed["iterations"] == 4 and resumed["env_steps"] == full["env_steps"]
+  for a, b in zip(_params(full), _params(resumed)):
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+  lines = [json.loads(l) for l in open(os.path.join(out, "metrics.jsonl"))]
+  assert [l["iteration"] for l in lines] == [1, 2, 3, 4]  # iteration 3 redone once
+
+
+def test_terrains_change_per_env_as_episodes_end():
+  run = train.Run(CFG)
+  state, env_state = run.trainer.init(CFG.seed)
+  keys = [np.asarray(env_state.info["task"].key)]
+  for _ in range(3):
+    state, env_state, _ = run.trainer.iteration(state, env_state)
+    keys.append(np.asarray(env_state.info["task"].key))
+  changed = [np.any(a != b, axis=-1) for a, b in zip(keys[:-1], keys[1:])]
+  # 8 steps per iteration, 10-step episodes: within 3 iterations every env
+  # finished once and got a new task, and not all envs switch at once
+  assert np.all(np.any(np.stack(changed), axis=0))
+  assert not np.all(np.stack(changed))
+
+
+def test_checkpoint_loads_into_the_rollout_api(full_run):
+  out, summary = full_run
+  run, params = train.load_policy(out, CFG)
+  res = rollout.evaluate(run.env, run.policy, params, jax.random.PRNGKey(0), envs_per_family=2,
+                         max_steps=10, verbose=False)
+  assert res.table["all"]["n"] == 2
+  for a, b in zip(jax.tree_util.tree_leaves(params), _params(summary)):
+    np.testing.assert_array_equal(np.asarray(a), b)
+
+
+def test_bad_settings_raise_before_compiling(tmp_path):
+  with pytest.raises(ValueError, match="preset"):
+    train.make_config("tpu")
+  with pytest.raises(ValueError, match="variant"):
+    train.make_config("cpu", "nolegs")
+  with pytest.raises(ValueError, match="families"):
+    train.make_config("cpu", families=("lava",))
+  with pytest.raises(ValueError, match="families"):
+    train.make_config("cpu", "single_family")
+  with pytest.raises(ValueError, match="num_envs"):
+    train.make_config("cpu", num_envs=0)
+  with pytest.raises(ValueError, match="num_minibatches"):
+    train.make_config("cpu", num_envs=6, num_minibatches=4)
+  with pytest.raises(ValueError, match="num_timesteps"):
+    train.make_config("cpu", num_timesteps=1)
+  with pytest.raises(ValueError, match="resume.*no checkpoint"):
+    train.train(CFG, str(tmp_path), resume=str(tmp_path), progress=False)
+
+
+def test_resume_with_another_config_is_refused(full_run):
+  out, _ = full_run
+  other = dataclasses.replace(CFG, seed=123)
+  with pytest.raises(ValueError, match="another configuration"):
+    train.train(other, out, resume=out, progress=False)
+
+
+def test_cli_help_documents_every_flag(capsys):
+  with pytest.raises(SystemExit):
+    train.main(["--help"])
+  text = capsys.readouterr().out
+  for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
+               "--resume", "--distributed"):
+    assert flag in text
