@@ -17,6 +17,7 @@ from mjx_loco.heightfield import GridConfig, encode, height_at
 
 # nrow != ncol on purpose: 81 rows (y) x 101 columns (x).
 GRID = GridConfig(size_x=4.0, size_y=3.2, cell=0.04)
+STANDING_HEIGHT = 0.4225  # trunk origin above flat ground at rest (measured)
 CHUNK = 50  # policy steps per compiled rollout call (0.5 s at 100 Hz)
 BATCH = 2
 
@@ -159,7 +160,8 @@ def trot_targets(steps, dt):
 def test_mjx_matches_mujoco_c_on_rugged_heightfield(paper):
   h = rugged(1)
   ground = float(height_at(GRID, jnp.asarray(h), 0.0, 0.0))
-  q0 = np.asarray(robot.standing_qpos(z=ground + robot.NOMINAL_HEIGHT + 0.05))
+  # a 5 cm drop: from 5 cm above the measured standing height (0.4225 m)
+  q0 = np.asarray(robot.standing_qpos(z=ground + STANDING_HEIGHT + 0.05))
   # 0.5 s: drop and settle; then 0.5 s of a trotting-like sequence.
   tgt = np.concatenate([np.tile(robot.STANDING_POSE, (50, 1)), trot_targets(50, 0.01)])
   targets = np.stack([tgt] * BATCH, axis=1)
