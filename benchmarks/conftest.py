@@ -17,3 +17,22 @@ _CACHE = os.environ.get("MJX_LOCO_JAX_CACHE",
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pytest_collection_modifyitems(config, items):
+  """With benchmarks disabled (the default: CI's smoke run), keep only the
+  first size of each parametrised benchmark: each size is another MJX
+  compile, and a smoke test only needs to show the benchmark runs."""
+  if not config.getoption("benchmark_disable", default=False):
+    return
+  seen, keep, drop = set(), [], []
+  for item in items:
+    if "benchmarks" not in str(item.fspath) or not hasattr(item, "callspec"):
+      keep.append(item)
+      continue
+    name = (str(item.fspath), item.originalname)
+    (drop if name in seen else keep).append(item)
+    seen.add(name)
+  if drop:
+    config.hook.pytest_deselected(items=drop)
+    items[:] = keep
