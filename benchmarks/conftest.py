@@ -23,7 +23,9 @@ def pytest_collection_modifyitems(config, items):
   """With benchmarks disabled (the default: CI's smoke run), keep only the
   first size of each parametrised benchmark: each size is another MJX
   compile, and a smoke test only needs to show the benchmark runs."""
-  if not config.getoption("benchmark_disable", default=False):
+  disabled = (config.getoption("benchmark_disable", default=False)
+              and not config.getoption("benchmark_enable", default=False))
+  if not disabled:
     return
   seen, keep, drop = set(), [], []
   for item in items:
