@@ -14,9 +14,10 @@ policy steps, 1 kHz physics x 10 per policy step, random actions):
 env steps/s, physics steps/s, simulated seconds per second, peak device
 memory per env (``memory_stats()['peak_bytes_in_use']``, None where the
 backend does not report it), and the overhead of the auto-reset over the
-plain step. Each variant is a jitted ``lax.scan`` of ``steps`` policy steps,
-called twice: the first call's time (compile + one run) is reported
-separately as ``compile_s``; rates come from the second.
+plain step. Each variant is a jitted ``lax.scan`` of ``steps`` policy steps;
+its first call's time (compile + one run) is reported separately as
+``compile_plus_first_run_s``; rates come from the best of ``repeats`` timed
+calls, the variants interleaved (shared machines drift between runs).
 
 ``quick=True``: toy sizes on the ``tiny`` grid and physics with the paper
 preset's LiDAR, pool upkeep and reset capacity (a CPU smoke run). On its own::
@@ -68,7 +69,8 @@ def _time(fn, *args):
   return time.perf_counter() - t0, out
 
 
-def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int) -> dict:
+def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
+            repeats: int = 3) -> dict:
   nav = E.NavEnv(cfg)
   fresh = E.wrap_for_training(nav, episode_length)
   never = E.wrap_for_training(nav, None)
@@ -88,16 +90,24 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int) ->
              physics_dt=physics.physics_dt, action_repeat=physics.action_repeat,
              pool_size=cfg.pool_slots, pool_refresh=cfg.pool_refresh,
              reset_compile_plus_run_s=round(reset_s, 2))
+  fns, compile_s = {}, {}
   for name, step, init in variants:
-    fn = _unroll(step, steps, nav.action_size)
-    compile_s, _ = _time(fn, init, jax.random.PRNGKey(1))
-    run_s, (_, dones, rounds) = _time(fn, init, jax.random.PRNGKey(2))
-    env_sps = num_envs * steps / run_s
-    out[name] = dict(compile_plus_first_run_s=round(compile_s, 2), run_s=round(run_s, 4),
-                     env_steps_per_s=round(env_sps), physics_steps_per_s=round(
-                         env_sps * physics.action_repeat),
+    fns[name] = _unroll(step, steps, nav.action_size)
+    compile_s[name], _ = _time(fns[name], init, jax.random.PRNGKey(1))
+  # Interleaved repeats, best of each: shared machines drift between runs.
+  best, counts = {}, {}
+  for r in range(repeats):
+    for name, _, init in variants:
+      run_s, (_, dones, rounds) = _time(fns[name], init, jax.random.PRNGKey(2))
+      best[name] = min(best.get(name, float("inf")), run_s)
+      counts[name] = (int(dones), int(rounds))
+  for name, _, _ in variants:
+    env_sps = num_envs * steps / best[name]
+    out[name] = dict(compile_plus_first_run_s=round(compile_s[name], 2),
+                     run_s=round(best[name], 4), env_steps_per_s=round(env_sps),
+                     physics_steps_per_s=round(env_sps * physics.action_repeat),
                      sim_seconds_per_s=round(env_sps * physics.control_dt, 1),
-                     episodes_ended=int(dones), reset_rounds=int(rounds))
+                     episodes_ended=counts[name][0], reset_rounds=counts[name][1])
   plain = out["plain"]["run_s"]
   out["pool_refresh_overhead"] = round(out["pool_only"]["run_s"] / plain - 1.0, 4)
   out["auto_reset_overhead"] = round(out["resets"]["run_s"] / plain - 1.0, 4)
@@ -107,7 +117,8 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int) ->
   return out
 
 
-def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100) -> None:
+def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100,
+        repeats: int = 3) -> None:
   """Fill ``report`` (the gpu_suite section dict); see the module doc."""
   if quick:
     # The tiny grid and fast physics, with the paper preset's LiDAR, pool
@@ -117,7 +128,6 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
                        pool_refresh_interval=10, reset_capacity=0.0625)
     sizes = sizes or [4, 8]
     steps = steps or 4
-    episode_length = min(episode_length, 8)
   else:
     cfg = E.env_preset("paper")
     sizes = sizes or [1024, 4096, 8192, 16384]
@@ -127,7 +137,7 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
   rows = []
   for n in sizes:
     try:
-      rows.append(measure(cfg, n, steps, episode_length))
+      rows.append(measure(cfg, n, steps, episode_length, repeats))
     except Exception as e:  # e.g. out of memory at the largest size: record it
       rows.append(dict(num_envs=n, error=f"{type(e).__name__}: {str(e)[:500]}"))
     print(json.dumps(dict(kind="env", **rows[-1])), flush=True)
@@ -146,11 +156,12 @@ def main(argv=None):
   p.add_argument("--steps", type=int, default=None, help="policy steps per timed call")
   p.add_argument("--episode-length", type=int, default=100,
                  help="episode cap of the 'resets' variant (resets per step = envs / this)")
+  p.add_argument("--repeats", type=int, default=3, help="timed calls per variant (best kept)")
   p.add_argument("--json", default=None, help="write the report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else None
   report = {}
-  run(report, args.quick, sizes, args.steps, args.episode_length)
+  run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats)
   if args.json:
     with open(args.json, "w") as f:
       json.dump(report, f, indent=1)

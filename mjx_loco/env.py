@@ -1034,7 +1034,7 @@ class FreshTaskAutoReset(Wrapper):
   """Every finished environment starts a NEW task; the others are untouched.
 
   Wraps a ``BatchEpisodeWrapper``. See the module doc for the pool, the
-  three reset paths and what the state carries.
+  scatter reset rounds and what the state carries.
   """
 
   def __init__(self, env: BatchEpisodeWrapper):
