@@ -10,8 +10,8 @@ envs start a new task every step (plus the pool's chunk refresh, 2 tasks
 every 2 steps in this preset). ``extra_info`` holds env steps/s. On CPU the
 chunk refresh is a fixed cost that small batches cannot amortise;
 ``benchmarks/gpu_env.py`` measures the overhead at training sizes. One reset
-of the largest batch serves every size (CI runs this file once as a smoke
-test: four compilations).
+of the largest batch serves every size (four compilations; CI's smoke run
+keeps the first case only: two).
 """
 
 import jax
@@ -52,7 +52,8 @@ def _first_envs(state, n):
   return cut.replace(info=dict(cut.info, pool=pool))
 
 
-@pytest.mark.parametrize("num_envs,variant", [(4, "plain"), (16, "plain"), (16, "auto_reset")])
+# The smoke run (benchmarks disabled) keeps only the first case: the full wrapper.
+@pytest.mark.parametrize("num_envs,variant", [(16, "auto_reset"), (4, "plain"), (16, "plain")])
 def test_bench_env_step(benchmark, nav, wrapped, started, num_envs, variant):
   state = _first_envs(started, num_envs)
   step = jax.jit(wrapped.env.step if variant == "plain" else wrapped.step)
