@@ -34,7 +34,8 @@ def _rays_per_second(benchmark, fn, args, rays):
   jax.block_until_ready(fn(*args))          # compile outside the timing
   benchmark(lambda: jax.block_until_ready(fn(*args)))
   benchmark.extra_info["rays"] = rays
-  benchmark.extra_info["rays_per_s"] = rays / benchmark.stats.stats.median
+  if benchmark.stats:  # None in the smoke run (benchmarks disabled)
+    benchmark.extra_info["rays_per_s"] = rays / benchmark.stats.stats.median
 
 
 @pytest.mark.parametrize("variant", ["pyramids_kept", "pyramids_built"])

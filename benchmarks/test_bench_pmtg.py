@@ -34,7 +34,8 @@ def test_bench_tg_step(benchmark, num_envs):
 
   targets, new_state = benchmark(run)
   assert targets.shape == (num_envs, 12) and new_state.phase.shape == (num_envs,)
-  benchmark.extra_info["envs_per_second"] = num_envs / benchmark.stats.stats.mean
+  if benchmark.stats:  # None in the smoke run (benchmarks disabled)
+    benchmark.extra_info["envs_per_second"] = num_envs / benchmark.stats.stats.mean
 
 
 @pytest.mark.parametrize("mode", pmtg.ACTION_MODES)
@@ -51,4 +52,5 @@ def test_bench_action_to_targets(benchmark, mode):
   targets, _, obs = benchmark(run)
   assert targets.shape == (NUM_ENVS, 12)
   assert obs.shape == (NUM_ENVS, pmtg.tg_observation_size(config))
-  benchmark.extra_info["envs_per_second"] = NUM_ENVS / benchmark.stats.stats.mean
+  if benchmark.stats:  # None in the smoke run (benchmarks disabled)
+    benchmark.extra_info["envs_per_second"] = NUM_ENVS / benchmark.stats.stats.mean

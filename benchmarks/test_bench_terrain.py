@@ -27,7 +27,8 @@ def _per_env(benchmark, fn, args, num_envs=NUM_ENVS):
   jax.block_until_ready(fn(*args))          # compile outside the timing
   benchmark(lambda: jax.block_until_ready(fn(*args)))
   benchmark.extra_info["num_envs"] = num_envs
-  benchmark.extra_info["seconds_per_env"] = benchmark.stats.stats.median / num_envs
+  if benchmark.stats:  # None in the smoke run (benchmarks disabled)
+    benchmark.extra_info["seconds_per_env"] = benchmark.stats.stats.median / num_envs
 
 
 def test_bench_terrain_mixed_batch(benchmark):
