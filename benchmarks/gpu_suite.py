@@ -9,8 +9,11 @@ Sections (each a key of the JSON report, also printed as one JSON line each):
             "matched" row at the peer's solver settings; shin-collision cost.
   terrain   terrain generation cost (benchmarks/gpu_terrain.py), when present.
   lidar     heightfield ray casting cost (benchmarks/gpu_lidar.py), when present.
+  env       env step, fresh-task auto-reset overhead, memory (benchmarks/gpu_env.py).
+  train     PPO training env steps/s, learning included (benchmarks/gpu_train.py).
   peers     MuJoCo Playground's Go1 envs measured in the same call, from a
-            copy of ../shared/tools/peers (run as a subprocess).
+            copy of ../shared/tools/peers (run as a subprocess), and with
+            --peer-ppo its own Go1 PPO training throughput.
 Physics steps/s counts one environment advancing one physics step; simulated
 seconds per second is physics steps/s times the physics timestep.
 """
@@ -140,11 +143,21 @@ def run_optional(report, quick, module, key):
                                       if isinstance(v, (int, float, str, bool))})), flush=True)
 
 
-def run_peers(report, peers_dir, sizes, names):
+def run_peers(report, peers_dir, sizes, names, ppo_name=None, ppo_steps=0):
   script = os.path.join(peers_dir, "playground_bench.py")
   if not os.path.exists(script):
     report["peers"] = {"skipped": f"{script} missing"}
     return
+  ppo = []
+  if ppo_name:
+    proc = subprocess.run([sys.executable, script, "ppo", ppo_name, str(ppo_steps)],
+                          capture_output=True, text=True, timeout=900)
+    for line in proc.stdout.splitlines():
+      if line.startswith("{"):
+        ppo.append(json.loads(line))
+        print(line, flush=True)
+    if proc.returncode != 0:
+      ppo.append({"env": ppo_name, "error": proc.stderr[-2000:]})
   out = []
   for name in names:
     cmd = [sys.executable, script, "env", name, ",".join(map(str, sizes))]
@@ -164,7 +177,7 @@ def run_peers(report, peers_dir, sizes, names):
       "print(dict(timestep=o.timestep, iterations=o.iterations, ls_iterations=o.ls_iterations, "
       "solver=int(o.solver), cone=int(o.cone), ngeom=e.mj_model.ngeom))") % peers_dir],
       capture_output=True, text=True, timeout=600)
-  report["peers"] = {"env": out, "go1_rough_options": proc_tail(probe)}
+  report["peers"] = {"env": out, "ppo": ppo, "go1_rough_options": proc_tail(probe)}
 
 
 def proc_tail(proc):
@@ -175,13 +188,17 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--quick", action="store_true", help="toy sizes (CPU smoke test)")
   p.add_argument("--sizes", default=None, help="comma-separated env counts (default 1024,4096,8192,16384)")
-  p.add_argument("--sections", default="physics,terrain,lidar,env,peers",
+  p.add_argument("--sections", default="physics,terrain,lidar,env,train,peers",
                  help="which sections to run, comma-separated")
   p.add_argument("--peers", default=os.path.join(os.path.dirname(HERE), ".peers"),
                  help="folder holding a copy of ../shared/tools/peers")
   p.add_argument("--peer-sizes", default=None, help="env counts for the peers (default: sizes >= 4096)")
   p.add_argument("--peer-envs", default="Go1JoystickRoughTerrain,Go1JoystickFlatTerrain",
                  help="Playground envs to measure beside ours")
+  p.add_argument("--peer-ppo", default=None, metavar="ENV",
+                 help="also run Playground's own PPO on ENV (e.g. Go1JoystickRoughTerrain)")
+  p.add_argument("--peer-ppo-steps", type=int, default=20_000_000,
+                 help="env steps of the peer PPO run")
   p.add_argument("--physics", default=None,
                  help="physics rows to run (paper,fast,paper+shin_collision,matched_playground_dt); default all")
   p.add_argument("--out", default=None, help="write the JSON report here")
@@ -193,22 +210,33 @@ def main(argv=None):
                 date=time.strftime("%Y-%m-%d %H:%M:%S"), quick=args.quick, sizes=sizes,
                 git=_git_rev(), command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
   print(json.dumps({k: report[k] for k in ("device", "jax", "date", "git")}), flush=True)
+
+  def save():  # after every section: a command cut off at its time limit keeps what it measured
+    if args.out:
+      os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+      with open(args.out, "w") as f:
+        json.dump(report, f, indent=1)
   if "physics" in sections:
     run_physics(report, args.quick, sizes, args.physics.split(",") if args.physics else None)
+    save()
   if "terrain" in sections:
     run_optional(report, args.quick, "gpu_terrain", "terrain")
+    save()
   if "lidar" in sections:
     run_optional(report, args.quick, "gpu_lidar", "lidar")
+    save()
   if "env" in sections:
     run_optional(report, args.quick, "gpu_env", "env")
+    save()
+  if "train" in sections:
+    run_optional(report, args.quick, "gpu_train", "train")
+    save()
   if "peers" in sections and not args.quick:
     peer_sizes = ([int(s) for s in args.peer_sizes.split(",")] if args.peer_sizes
                   else [s for s in sizes if s >= 4096] or sizes)
-    run_peers(report, args.peers, peer_sizes, args.peer_envs.split(","))
-  if args.out:
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as f:
-      json.dump(report, f, indent=1)
+    run_peers(report, args.peers, peer_sizes,
+              [e for e in args.peer_envs.split(",") if e], args.peer_ppo, args.peer_ppo_steps)
+  save()
   return report
 
 
