@@ -53,6 +53,12 @@ class NetworkConfig:
   use_lidar: bool = True
   critic_privileged: bool = False  # value net also reads obs['privileged']
   init_noise_std: float = 1.0
+  # The policy head's last layer starts scaled by this: the initial policy
+  # then outputs ~0 (with the env's open-loop-gait action offset: the TG's
+  # trot) with a state-independent std of init_noise_std, instead of
+  # random state-dependent residuals of up to +-0.7 that topple the robot
+  # (Andrychowicz et al. 2021, "What matters in on-policy RL": 0.01).
+  policy_head_init_scale: float = 0.01
 
   def __post_init__(self):
     _sizes("encoder_sizes", self.encoder_sizes)
@@ -60,6 +66,9 @@ class NetworkConfig:
     _sizes("value_sizes", self.value_sizes)
     if not self.init_noise_std > 0:
       raise ValueError(f"init_noise_std={self.init_noise_std!r} is invalid: accepted range is (0, inf)")
+    if not self.policy_head_init_scale > 0:
+      raise ValueError(f"policy_head_init_scale={self.policy_head_init_scale!r} is invalid: "
+                       "accepted range is (0, inf)")
 
 
 def normalized_subset(obs: Mapping[str, jax.Array]) -> dict:
@@ -103,12 +112,21 @@ def _preprocess(obs, processor_params, preprocess_observations_fn):
   return obs
 
 
+def _scale_last_layer(params, scale):
+  """``params`` with the head's last Dense kernel and bias multiplied by ``scale``."""
+  head = params["params"]["head"]
+  last = f"hidden_{len(head) - 1}"
+  layer = {k: v * scale for k, v in head[last].items()}
+  return {**params, "params": {**params["params"], "head": {**head, last: layer}}}
+
+
 def _feedforward(module: VisualLocomotionNet, observation_size, preprocess_observations_fn,
-                 param_transform=None):
+                 param_transform=None, last_layer_scale=1.0):
   dummy = {k: jnp.zeros((1,) + tuple(v)) for k, v in observation_size.items()}
 
   def init(key):
-    return module.init(key, dummy)
+    params = module.init(key, dummy)
+    return params if last_layer_scale == 1.0 else _scale_last_layer(params, last_layer_scale)
 
   def apply(processor_params, params, obs):
     obs = _preprocess(obs, processor_params, preprocess_observations_fn)
@@ -141,7 +159,7 @@ def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
 
   return ppo_networks.PPONetworks(
       policy_network=_feedforward(policy, observation_size, preprocess_observations_fn,
-                                  policy_params_transform),
+                                  policy_params_transform, config.policy_head_init_scale),
       value_network=_feedforward(value, observation_size, preprocess_observations_fn,
                                  lambda v: jnp.squeeze(v, axis=-1)),
       parametric_action_distribution=dist)

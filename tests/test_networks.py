@@ -88,3 +88,23 @@ def test_initial_noise_std_and_bad_config():
     networks.NetworkConfig(encoder_sizes=())
   with pytest.raises(ValueError, match="lidar"):
     networks.make_ppo_networks({"proprio": (3,), "target": (2,)}, 4)
+
+
+def test_initial_policy_is_near_zero_with_uniform_std():
+  # the scaled last layer: mean ~0 (the open-loop gait) and std ~init_noise_std
+  # everywhere, whatever the observation
+  cfg = networks.NetworkConfig(init_noise_std=0.3)
+  nets = networks.make_ppo_networks(OBS, ACTION, config=cfg)
+  params = nets.policy_network.init(jax.random.PRNGKey(0))
+  out = nets.policy_network.apply(None, params, _obs(jax.random.PRNGKey(1), batch=64))
+  loc, raw = out[:, :ACTION], out[:, ACTION:]
+  assert float(jnp.max(jnp.abs(loc))) < 0.05
+  scale = jax.nn.softplus(raw) + 0.001
+  np.testing.assert_allclose(np.asarray(scale), 0.3, atol=0.02)
+  unscaled = networks.make_ppo_networks(
+      OBS, ACTION, config=networks.NetworkConfig(policy_head_init_scale=1.0))
+  out1 = unscaled.policy_network.apply(None, unscaled.policy_network.init(jax.random.PRNGKey(0)),
+                                       _obs(jax.random.PRNGKey(1), batch=64))
+  assert float(jnp.max(jnp.abs(out1[:, :ACTION]))) > 10 * float(jnp.max(jnp.abs(loc)))
+  with pytest.raises(ValueError, match="policy_head_init_scale"):
+    networks.NetworkConfig(policy_head_init_scale=0.0)
