@@ -34,20 +34,17 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import jax  # noqa: E402
+
+import bench_util  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from mjx_loco import env as E  # noqa: E402
 from mjx_loco import lidar  # noqa: E402
 
 
-def _peak_bytes():
-  try:
-    stats = jax.devices()[0].memory_stats() or {}
-  except Exception:  # CPU backends may not report
-    stats = {}
-  return stats.get("peak_bytes_in_use")
 
 
 def _unroll(env_step, steps, action_size):
@@ -111,7 +108,7 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   plain = out["plain"]["run_s"]
   out["pool_refresh_overhead"] = round(out["pool_only"]["run_s"] / plain - 1.0, 4)
   out["auto_reset_overhead"] = round(out["resets"]["run_s"] / plain - 1.0, 4)
-  peak = _peak_bytes()
+  peak = bench_util.peak_bytes()
   out["peak_bytes"] = peak
   out["peak_bytes_per_env"] = round(peak / num_envs) if peak else None
   return out

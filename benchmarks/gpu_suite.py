@@ -33,18 +33,14 @@ sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
 import jax  # noqa: E402
+
+import bench_util  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from mjx_loco import robot  # noqa: E402
 from mjx_loco.heightfield import GridConfig, encode  # noqa: E402
 
 
-def _peak_bytes():
-  try:
-    stats = jax.devices()[0].memory_stats() or {}
-  except Exception:  # CPU backends may not report
-    stats = {}
-  return stats.get("peak_bytes_in_use")
 
 
 def _terrains(key, grid, n):
@@ -86,7 +82,7 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
   dt = time.perf_counter() - t0
   env_sps = num_envs * policy_steps / dt
   phys_sps = env_sps * physics.action_repeat
-  peak = _peak_bytes()
+  peak = bench_util.peak_bytes()
   finite = bool(jnp.all(jax.vmap(robot.is_finite)(d)))
   return dict(label=label, num_envs=num_envs, physics_dt=physics.physics_dt,
               action_repeat=physics.action_repeat, iterations=physics.iterations,

@@ -42,8 +42,11 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
 
 import jax  # noqa: E402
+
+import bench_util  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -65,11 +68,6 @@ def _timed(fn, *args, reps=3):
   return first, float(np.median(times)), out
 
 
-def _peak_bytes():
-  try:
-    return (jax.devices()[0].memory_stats() or {}).get("peak_bytes_in_use")
-  except Exception:  # CPU backends may not report
-    return None
 
 
 def _log(report: dict, prefix: str) -> None:
@@ -115,7 +113,7 @@ def run(report: dict, quick: bool) -> None:
   report.update(mixed_compile_s=c, mixed_s=t, mixed_per_env_s=t / num_envs,
                 mixed_repaired_fraction=float(np.mean(tasks.repaired)),
                 mixed_feasible_fraction=float(np.mean(tasks.feasible)),
-                mixed_peak_bytes=_peak_bytes())
+                mixed_peak_bytes=bench_util.peak_bytes())
   _log(report, "mixed")
   del tasks
 

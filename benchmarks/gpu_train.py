@@ -29,18 +29,15 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import jax  # noqa: E402
+
+import bench_util  # noqa: E402
 
 from mjx_loco import train  # noqa: E402
 
 
-def _peak_bytes():
-  try:
-    stats = jax.devices()[0].memory_stats() or {}
-  except Exception:  # CPU backends may not report
-    stats = {}
-  return stats.get("peak_bytes_in_use")
 
 
 def run(report: dict, quick: bool, num_envs=None, iterations=None) -> None:
@@ -75,7 +72,7 @@ def run(report: dict, quick: bool, num_envs=None, iterations=None) -> None:
                 train_physics_steps_per_s=round(iterations * cfg.ppo.steps_per_iteration
                                                 * cfg.env.physics.action_repeat / total),
                 reward_mean_last=float(metrics["reward_mean"][0]))
-  peak = _peak_bytes()
+  peak = bench_util.peak_bytes()
   report["peak_bytes"] = peak
   report["peak_bytes_per_env"] = round(peak / cfg.ppo.num_envs) if peak else None
 
