@@ -148,6 +148,23 @@ config's ``schedule='sequential'`` trains one family at a time: the family is
 whole when the family changes, so every task drawn from that step on is of
 the new family.
 
+MOVING OBSTACLES (evaluation model)
+-----------------------------------
+With ``model_variant='eval'`` the model carries a pool of mocap capsules
+(``robot.build_spec``), parked below the terrain. A task that has an
+``obstacles`` field (``ObstaclePaths``, e.g. ``scenes.SceneTask``: the people
+of the dynamic_env scene) moves them: obstacle i walks its closed polyline at
+its speed, a pure function of the episode time (``obstacle_xy``), standing on
+the terrain. Their poses are set at the start (so the first scan sees them)
+and before every policy step's physics (time = steps * control_dt at the
+step's end), so the feet collide with them and the LiDAR (``mjx.ray``) sees
+them. The trunk has no collision geom (the terrain contact is a JAX test, see
+the robot model), so a trunk touching an active capsule is tested the same
+way and ends the episode as a ``fall``. Tasks without the field (every
+training family) leave ``TaskState.obstacles`` None: nothing is computed and
+the state is as before. The training model has no obstacle bodies: tasks
+with obstacles are refused there (ValueError).
+
 LIDAR
 -----
 ``lidar.update`` scans every ``refresh_interval`` policy steps. In
@@ -483,12 +500,48 @@ def env_preset(name: str, **overrides) -> EnvConfig:
 # Per-environment state pieces
 
 
+class ObstaclePaths(NamedTuple):
+  """Where the evaluation model's movable obstacles walk (batched: leading env axis).
+
+  Obstacle i walks the closed polyline ``waypoints[i]`` (the last point leads
+  back to the first; A, B, B, A is a there-and-back walk) at ``speed[i]``,
+  starting ``offset[i]`` metres along it at t = 0. Inactive ones stay parked.
+  One row per obstacle body of the model (``NavEnv.num_obstacles``).
+  """
+
+  waypoints: jax.Array  # (num_obstacles, K, 2) world x, y (m)
+  speed: jax.Array      # (num_obstacles,) m/s along the path
+  offset: jax.Array     # (num_obstacles,) arc length (m) at t = 0
+  active: jax.Array     # (num_obstacles,) bool
+
+
+def obstacle_xy(paths: ObstaclePaths, t) -> jax.Array:
+  """Positions (num_obstacles, 2) of one environment's obstacles at episode time ``t`` (s).
+
+  Constant speed along each closed polyline: a pure function of time, so
+  nothing is carried in the state and a replay is exact.
+  """
+  w = jnp.asarray(paths.waypoints, jnp.float32)
+  nxt = jnp.roll(w, -1, axis=-2)
+  seg = jnp.linalg.norm(nxt - w, axis=-1)                  # (N, K)
+  end = jnp.cumsum(seg, axis=-1)
+  total = jnp.maximum(end[:, -1], 1e-6)
+  s = jnp.mod(paths.offset + paths.speed * t, total)       # (N,)
+  k = jnp.minimum(jnp.sum(end <= s[:, None], axis=-1), w.shape[-2] - 1)
+  rows = jnp.arange(w.shape[0])
+  seg_k = seg[rows, k]
+  frac = jnp.clip((s - (end[rows, k] - seg_k)) / jnp.maximum(seg_k, 1e-6), 0.0, 1.0)
+  return w[rows, k] + frac[:, None] * (nxt[rows, k] - w[rows, k])
+
+
 class TaskState(NamedTuple):
   """The task an environment is on (batched: leading env axis).
 
   ``key``, ``family`` and ``difficulty`` regenerate it exactly
   (``terrain.sample_task_of_family``). ``level`` is the curriculum level
   (0 without a curriculum); ``slot`` the pool slot it came from (-1: none).
+  ``obstacles``: the moving obstacles' paths of a task that has them (module
+  doc), else None (no leaves: training states are unchanged).
   """
 
   family: jax.Array
@@ -501,6 +554,7 @@ class TaskState(NamedTuple):
   d0: jax.Array
   params: jax.Array
   slot: jax.Array
+  obstacles: Optional[ObstaclePaths] = None
 
 
 class PreparedTask(NamedTuple):
@@ -525,10 +579,12 @@ def _task_state(task: terrain.Task, level, slot) -> TaskState:
                    level=jnp.asarray(level, jnp.int32) + jnp.zeros_like(task.family),
                    key=task.key, start=task.start, yaw=task.yaw, target=task.target,
                    d0=task.d0, params=task.params,
-                   slot=jnp.asarray(slot, jnp.int32) + jnp.zeros_like(task.family))
+                   slot=jnp.asarray(slot, jnp.int32) + jnp.zeros_like(task.family),
+                   obstacles=getattr(task, "obstacles", None))
 
 
-def start_data(mx: mjx.Model, hfield: jax.Array, qpos: jax.Array) -> mjx.Data:
+def start_data(mx: mjx.Model, hfield: jax.Array, qpos: jax.Array,
+               mocap_pos: Optional[jax.Array] = None) -> mjx.Data:
   """MJX data at rest at ``qpos`` with kinematics only (poses of bodies,
   geoms, sites: all an episode start reads).
 
@@ -537,11 +593,14 @@ def start_data(mx: mjx.Model, hfield: jax.Array, qpos: jax.Array) -> mjx.Data:
   the trajectory is bit-identical either way (checked over 20 policy steps
   on rugged terrain) and kinematics compiles ~4x faster (it is compiled
   into every program that regenerates pool tasks). Contacts, constraint and
-  CoM fields are zeros until that first substep.
+  CoM fields are zeros until that first substep. ``mocap_pos``: the movable
+  obstacles' poses (default: the model's, parked).
   """
   m = robot.with_terrain(mx, hfield)
   d = mjx.make_data(m)
   d = d.replace(qpos=qpos, qvel=jnp.zeros_like(d.qvel), ctrl=jnp.zeros_like(d.ctrl))
+  if mocap_pos is not None:
+    d = d.replace(mocap_pos=mocap_pos)
   return mjx.kinematics(m, d)
 
 
@@ -604,6 +663,19 @@ class NavEnv(Env):
                                  else robot.STANDING_POSE, np.float32)
     self._proprio_size = pmtg.action_size(pc) + 3 + robot.NUM_JOINTS + 2 + \
         pmtg.tg_observation_size(pc)
+    # The movable obstacles (eval model only), in mocap order: parking poses
+    # and capsule geometry (radius, axis z range above the body) for the
+    # trunk contact test.
+    mj = self.mj_model
+    bodies = np.nonzero(mj.body_mocapid >= 0)[0]
+    bodies = bodies[np.argsort(mj.body_mocapid[bodies])]
+    self.num_obstacles = len(bodies)
+    self.parked_obstacles = np.asarray(mj.body_pos[bodies], np.float32).reshape(-1, 3)
+    geoms = [int(np.nonzero(mj.geom_bodyid == b)[0][0]) for b in bodies]
+    self.obstacle_radius = np.asarray([mj.geom_size[g][0] for g in geoms], np.float32)
+    self.obstacle_axis = np.asarray([[mj.geom_pos[g][2] - mj.geom_size[g][1],
+                                      mj.geom_pos[g][2] + mj.geom_size[g][1]] for g in geoms],
+                                    np.float32).reshape(-1, 2)
 
   # -- Brax Env API -----------------------------------------------------------
 
@@ -696,20 +768,63 @@ class NavEnv(Env):
     cfg = self.config
     grid = cfg.grid
     pose = jnp.asarray(self.reset_pose)
+    paths = getattr(tasks, "obstacles", None)
+    if paths is not None:
+      self._check_obstacle_paths(paths)
 
-    def one(task, lvl, slt):
+    def one(task, lvl, slt, paths):
       hfield = terrain.hfield_data(cfg.terrain, task)
       pyramid = lidar.build_pyramid(grid, hfield)
       qpos = robot.standing_qpos(task.start[0], task.start[1],
                                  task.start[2] + cfg.spawn_height_margin, task.yaw, pose)
-      data = start_data(self.mx, hfield, qpos)
+      mocap = None if paths is None else self.obstacle_positions(paths, hfield, 0.0)
+      data = start_data(self.mx, hfield, qpos, mocap)
       ranges = lidar.ranges(cfg.lidar, grid, self.mx, data, hfield, pyramid)
       return PreparedTask(_task_state(task, lvl, slt), hfield, pyramid, data, ranges)
 
     n = tasks.family.shape[0]
     lvl = jnp.broadcast_to(jnp.asarray(level, jnp.int32), (n,))
     slt = jnp.broadcast_to(jnp.asarray(slot, jnp.int32), (n,))
-    return jax.vmap(one)(tasks, lvl, slt)
+    return jax.vmap(one)(tasks, lvl, slt, paths)
+
+  # -- Moving obstacles (module doc) ---------------------------------------------------
+
+  def _check_obstacle_paths(self, paths: ObstaclePaths) -> None:
+    if self.num_obstacles == 0:
+      raise ValueError(
+          f"model_variant={self.config.model_variant!r} is invalid for tasks with moving "
+          "obstacles (people): the model has no obstacle bodies; accepted is "
+          "model_variant='eval' (or tasks without them: scenes.drop_people)")
+    n = paths.active.shape[-1]
+    if n != self.num_obstacles:
+      raise ValueError(f"obstacle paths for {n} obstacles are invalid: accepted is one row per "
+                       f"obstacle body of the model ({self.num_obstacles})")
+
+  def obstacle_positions(self, paths: ObstaclePaths, hfield: jax.Array, t) -> jax.Array:
+    """One environment's ``mocap_pos`` (num_obstacles, 3) at episode time ``t``:
+    active obstacles on their path, standing on the terrain; the rest parked."""
+    xy = obstacle_xy(paths, t)
+    ground = heightfield.height_at(self.config.grid, self._heights(hfield), xy[:, 0], xy[:, 1])
+    pos = jnp.concatenate([xy, ground[:, None]], axis=-1)
+    return jnp.where(paths.active[:, None], pos, jnp.asarray(self.parked_obstacles))
+
+  def obstacle_contact(self, data: mjx.Data, paths: ObstaclePaths) -> jax.Array:
+    """True when the trunk box touches an active obstacle capsule (one env).
+
+    The capsules are upright: the axis point nearest the trunk is taken at
+    the trunk centre's height (clipped to the axis), then its distance to the
+    trunk box in the trunk frame is compared with the radius.
+    """
+    trunk = robot.body_ids()["trunk"]
+    centre, rot = data.xpos[trunk], data.xmat[trunk]
+    base = data.mocap_pos
+    axis = jnp.asarray(self.obstacle_axis)
+    z = jnp.clip(centre[2], base[:, 2] + axis[:, 0], base[:, 2] + axis[:, 1])
+    nearest = jnp.stack([base[:, 0], base[:, 1], z], axis=-1)
+    local = (nearest - centre) @ rot                    # rot^T (p - c), row vectors
+    excess = jnp.maximum(jnp.abs(local) - jnp.asarray(robot.TRUNK_HALF), 0.0)
+    dist = jnp.linalg.norm(excess, axis=-1)
+    return jnp.any(paths.active & (dist < jnp.asarray(self.obstacle_radius)))
 
   # -- Episode start --------------------------------------------------------------
 
@@ -833,6 +948,8 @@ class NavEnv(Env):
     fall |= (base[2] - ground) < cfg.fall_min_height
     if cfg.shin_fall:
       fall |= robot.shin_ground_clearance(grid, H, data) < 0.0
+    if task.obstacles is not None:
+      fall |= self.obstacle_contact(data, task.obstacles)
     success = terrain.reached_target(cfg.terrain, task, base)
     out = terrain.outside_usable_area(cfg.terrain, base[:2])
     return fall, success, out
@@ -870,8 +987,14 @@ class NavEnv(Env):
 
     targets, tg_state, tg_obs = pmtg.action_to_targets(pc, action + self.action_offset,
                                                        info["tg_state"], cfg.control_dt)
+    data = state.pipeline_state
+    if task.obstacles is not None:
+      # The obstacles' poses at the end of this step, set before the physics
+      # (foot contacts) and the scan; a pure function of the episode time.
+      t = (info["steps"] + 1).astype(jnp.float32) * cfg.control_dt
+      data = data.replace(mocap_pos=jax.vmap(self.obstacle_positions)(task.obstacles, hfield, t))
     data = jax.vmap(robot.physics_step, in_axes=(None, 0, 0, 0, None))(
-        self.mx, state.pipeline_state, hfield, targets, cfg.physics)
+        self.mx, data, hfield, targets, cfg.physics)
     finite = jax.vmap(robot.is_finite)(data) & action_ok
 
     rng, k_noise = jax.vmap(jax.random.split, out_axes=1)(info["rng"])
@@ -1254,6 +1377,58 @@ class FreshTaskAutoReset(Wrapper):
                     info["nonfinite"].astype(jnp.int32)),
                 reset_rounds=rounds.astype(jnp.int32))
     return state.replace(info=info)
+
+
+  # -- checkpoints ----------------------------------------------------------------------
+
+  @staticmethod
+  def terrain_parts(state: State) -> dict:
+    """The bulky terrain arrays of a state: per-env and pool heightfield data
+    and LiDAR pyramids (362 kB + pyramid per task on the default grid)."""
+    prep = state.info["pool"].prepared
+    return dict(hfield=state.info["hfield"], pyramid=state.info["pyramid"],
+                pool_hfield=prep.hfield, pool_pyramid=prep.pyramid)
+
+  @staticmethod
+  def with_terrain_parts(state: State, parts: dict) -> State:
+    """``state`` with ``terrain_parts`` replaced by ``parts``."""
+    info = dict(state.info)
+    pool = info["pool"]
+    info.update(hfield=parts["hfield"], pyramid=parts["pyramid"],
+                pool=pool._replace(prepared=pool.prepared._replace(
+                    hfield=parts["pool_hfield"], pyramid=parts["pool_pyramid"])))
+    return state.replace(info=info)
+
+  def strip_terrains(self, state: State) -> State:
+    """``state`` with its terrain arrays emptied (zero-size leaves): what a
+    checkpoint stores. ``restore_terrains`` regenerates them."""
+    parts = jax.tree_util.tree_map(lambda x: jnp.zeros((0,), x.dtype), self.terrain_parts(state))
+    return self.with_terrain_parts(state, parts)
+
+  def regenerate(self, task: TaskState):
+    """(hfield data, LiDAR pyramid) of a batch of tasks, regenerated from
+    (key, family, difficulty) exactly as the pool made them; chunks of
+    ``pool_refresh`` tasks bound the memory of the family switch."""
+    cfg = self.nav.config
+    tc = cfg.terrain
+
+    def one(x):
+      key, family, difficulty = x
+      t = terrain.sample_task_of_family(key, family, tc, difficulty, active_only=True)
+      hfield = terrain.hfield_data(tc, t)
+      return hfield, lidar.build_pyramid(cfg.grid, hfield)
+
+    return jax.lax.map(one, (task.key, task.family, task.difficulty), batch_size=self.chunk)
+
+  def restore_terrains(self, state: State) -> State:
+    """``state`` (one device's batch, terrain arrays of any content but full
+    shape) with every terrain array regenerated from its task: the inverse of
+    ``strip_terrains`` after a checkpoint load."""
+    hfield, pyramid = self.regenerate(state.info["task"])
+    pool_hfield, pool_pyramid = self.regenerate(state.info["pool"].prepared.task)
+    return self.with_terrain_parts(state, dict(hfield=hfield, pyramid=pyramid,
+                                               pool_hfield=pool_hfield,
+                                               pool_pyramid=pool_pyramid))
 
 
 def wrap_for_training(env: NavEnv, episode_length: Optional[int] = None, action_repeat: int = 1,

@@ -53,6 +53,9 @@ class TrainConfig:
   checkpoint_every: int = 20  # iterations
   eval_envs_per_family: int = 8
   action_offset_note: str = ""
+  # make_config's arguments ((name, value) pairs), so a checkpoint rebuilds
+  # its config with one call (load_policy); None for hand-made configs.
+  recipe: Optional[tuple] = None
 
   def __post_init__(self):
     if not (isinstance(self.num_timesteps, int) and self.num_timesteps >= self.ppo.steps_per_iteration):
@@ -73,18 +76,35 @@ class TrainConfig:
     return json.loads(json.dumps(dataclasses.asdict(self), default=str))
 
 
+CPU_NOISE_STD = 0.2
+CPU_RESIDUAL_SCALE = 0.2
+CPU_FALL_PENALTY = 10.0
+CPU_SUCCESS_BONUS = 20.0
+
+
 def cpu_env_config() -> nav_env.EnvConfig:
   base = nav_env.env_preset("tiny")
   terr = dataclasses.replace(base.terrain, weights={"flat": 1.0})
-  return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(),
+  # Shaping (off in the paper preset): with discount 0.99 at 100 Hz the
+  # horizon is ~1 s, so the paper's reward alone barely tells a fall or a
+  # success (both end the progress stream) from walking on; a fall penalty
+  # and a success bonus, each worth ~0.1-0.2 m of progress, say it.
+  reward = nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
+  pmtg_cfg = dataclasses.replace(base.pmtg, residual_scale=CPU_RESIDUAL_SCALE)
+  return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(), pmtg=pmtg_cfg,
                              privileged_obs=False, action_offset="open_loop_gait",
-                             pool_size=16, pool_refresh=2)
+                             pool_size=16, pool_refresh=2, reward=reward)
 
 
 def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
                 num_timesteps: Optional[int] = None, seed: int = 0,
-                families: Optional[tuple] = None, **ppo_overrides) -> TrainConfig:
+                families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
+                **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings."""
+  recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
+                num_timesteps=num_timesteps, seed=seed,
+                families=tuple(families) if families else None,
+                checkpoint_every=checkpoint_every)
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -95,13 +115,15 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
     steps = 16 * 16 * 60
     ckpt = 20
+    eval_envs = 8
   else:
     env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait")
     ppo_cfg = ppo.PPOConfig(num_envs=4096, unroll_length=20, num_minibatches=8,
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
     steps = 50_000_000
     ckpt = 50
-  net_cfg = networks.NetworkConfig(init_noise_std=0.5)
+    eval_envs = 84  # x 12 families: >= 1000 evaluation episodes
+  net_cfg = networks.NetworkConfig(init_noise_std=CPU_NOISE_STD if preset == "cpu" else 0.5)
   if families:
     unknown = [f for f in families if f not in terrain.FAMILIES]
     if unknown:
@@ -128,7 +150,10 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     ppo_overrides["num_envs"] = num_envs
   ppo_cfg = dataclasses.replace(ppo_cfg, **ppo_overrides)
   return TrainConfig(env=env_cfg, net=net_cfg, ppo=ppo_cfg,
-                     num_timesteps=num_timesteps or steps, seed=seed, checkpoint_every=ckpt)
+                     num_timesteps=num_timesteps or steps, seed=seed,
+                     checkpoint_every=ckpt if checkpoint_every is None else checkpoint_every,
+                     eval_envs_per_family=eval_envs,
+                     recipe=tuple(sorted(recipe.items())))
 
 
 # ----------------------------------------------------------------------------
@@ -151,8 +176,16 @@ class Run:
     self.policy = rollout.brax_policy(self.trainer.make_policy)
 
 
-def _checkpoint_tree(state, env_state):
-  return {"train": state, "env": env_state}
+def _checkpoint_tree(run: "Run", state, env_state):
+  """What a checkpoint holds: the training state and the env state without
+  its terrains (GBs at thousands of envs), which regenerate from task keys."""
+  return {"train": state, "env": run.train_env.strip_terrains(env_state)}
+
+
+def _restore_env_state(run: "Run", stripped, template):
+  """The env state of a checkpoint with its terrains regenerated (per device)."""
+  full = run.train_env.with_terrain_parts(stripped, run.train_env.terrain_parts(template))
+  return jax.pmap(run.train_env.restore_terrains, axis_name=ppo.AXIS)(full)
 
 
 def _log_line(it, state, metrics, wall, steps_per_s):
@@ -226,9 +259,10 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   t_compile = time.perf_counter()
   state, env_state = run.trainer.init(cfg.seed)
   if resume is not None:
-    restored, meta = checkpoint.load(ckpt_dir, _checkpoint_tree(state, env_state))
-    restored = run.trainer.as_pmapped(compat.shard(restored, run.trainer.devices))
-    state, env_state = restored["train"], restored["env"]
+    restored, meta = checkpoint.load(ckpt_dir, _checkpoint_tree(run, state, env_state))
+    restored = compat.shard(restored, run.trainer.devices)
+    env_state = _restore_env_state(run, restored["env"], env_state)
+    state, env_state = run.trainer.as_pmapped((restored["train"], env_state))
     start_it = int(meta["iteration"])
 
   summary = {"config": cfg.to_json(), "out_dir": out_dir}
@@ -263,7 +297,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     bar(line)
     if it % cfg.checkpoint_every == 0 or it == cfg.num_iterations:
       checkpoint.save(os.path.join(out_dir, "checkpoints"), it,
-                      _checkpoint_tree(jax.tree_util.tree_map(lambda x: x, state), env_state),
+                      _checkpoint_tree(run, state, env_state),
                       {"iteration": it, "config": cfg.to_json(),
                        "devices": run.trainer.num_devices})
     if stop_after is not None and done_here >= stop_after:
@@ -274,6 +308,8 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   summary["env_steps"] = int(np.asarray(state.env_steps)[0])
   summary["params"] = run.trainer.policy_params(state)
   if it >= cfg.num_iterations:
+    export_policy(run, summary["params"], out_dir, it,
+                  {"iteration": it, "env_steps": summary["env_steps"], "config": cfg.to_json()})
     plot_curve(lines, os.path.join(out_dir, "curve.png"))
     if evaluate and cfg.eval_envs_per_family:
       summary["eval_end"] = evaluate_policy(run, summary["params"], cfg.seed + 1,
@@ -285,18 +321,50 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
 
 
 def load_policy(run_dir: str, cfg: Optional[TrainConfig] = None):
-  """(Run, inference params) of a checkpoint: evaluate it with ``mjx_loco.rollout``."""
+  """(Run, inference params) of a trained run: evaluate it with ``mjx_loco.rollout``.
+
+  Reads the run's exported policy (``policy/``: normaliser and policy
+  parameters, written at the end of training; small enough to commit) or,
+  without one, its latest full checkpoint. ``cfg`` defaults to the config
+  rebuilt from the checkpoint's ``make_config`` recipe; hand-made configs
+  (not from ``make_config`` alone) must be passed.
+  """
+  policy_dir = os.path.join(run_dir, "policy")
   ckpt_dir = os.path.join(run_dir, "checkpoints")
-  meta = checkpoint.load_meta(ckpt_dir)
+  source = policy_dir if checkpoint.latest_step(policy_dir) is not None else ckpt_dir
+  if checkpoint.latest_step(source) is None:
+    raise ValueError(f"run_dir={run_dir!r} is invalid: it holds no policy/ or checkpoints/")
+  meta = checkpoint.load_meta(source)
   if cfg is None:
-    raise ValueError("cfg is required: pass the TrainConfig the run used (make_config(...))")
+    recipe = meta["config"].get("recipe")
+    if not recipe:
+      raise ValueError(f"cfg is required: the run in {run_dir!r} has no make_config recipe")
+    cfg = make_config(**{k: v for k, v in recipe})
   if checkpoint.config_fingerprint(meta["config"]) != checkpoint.config_fingerprint(cfg.to_json()):
-    raise ValueError(f"run_dir={run_dir!r} is invalid: written with another configuration")
+    raise ValueError(f"run_dir={run_dir!r} is invalid: written with another configuration "
+                     "(pass the TrainConfig it was trained with)")
   run = Run(cfg)
+  if source == policy_dir:
+    like = _policy_template(run)
+    restored, _ = checkpoint.load(policy_dir, like)
+    return run, (restored["normalizer"], restored["policy"])
   state, env_state = run.trainer.init(cfg.seed)
-  restored, _ = checkpoint.load(ckpt_dir, _checkpoint_tree(state, env_state))
+  restored, _ = checkpoint.load(ckpt_dir, _checkpoint_tree(run, state, env_state))
   restored = compat.shard(restored, run.trainer.devices)
   return run, run.trainer.policy_params(restored["train"])
+
+
+def _policy_template(run: Run) -> dict:
+  """The shapes of an exported policy, without building any env state."""
+  return {"normalizer": networks.init_normalizer(run.env.observation_size),
+          "policy": run.trainer.network.policy_network.init(jax.random.PRNGKey(0))}
+
+
+def export_policy(run: Run, params, out_dir: str, step: int, meta: dict) -> None:
+  """Write (normaliser, policy parameters) of ``params`` to ``out_dir/policy``."""
+  normalizer, policy = jax.device_get(params)
+  checkpoint.save(os.path.join(out_dir, "policy"), step,
+                  {"normalizer": normalizer, "policy": policy}, meta)
 
 
 def _json_default(o):
@@ -377,9 +445,7 @@ def main(argv=None):
                                  ("learning_rate", args.learning_rate)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
-                    **overrides)
-  if args.checkpoint_every is not None:
-    cfg = dataclasses.replace(cfg, checkpoint_every=args.checkpoint_every)
+                    args.checkpoint_every, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -72,10 +72,31 @@ def test_terrains_change_per_env_as_episodes_end():
   # finished once and got a new task, and not all envs switch at once
   assert np.all(np.any(np.stack(changed), axis=0))
   assert not np.all(np.stack(changed))
+  # Checkpoints hold no terrain; it regenerates from the task keys, the same
+  # values for the envs (tasks drawn from the pool) and for the pool slots.
+  wrapper = run.train_env
+  parts = wrapper.terrain_parts(env_state)
+  cells = CFG.env.grid.nrow * CFG.env.grid.ncol
+  stored = jax.tree_util.tree_leaves(train._checkpoint_tree(run, state, env_state))
+  assert not [x.shape for x in stored if np.ndim(x) and x.shape[-1] >= cells]
+  assert sum(x.nbytes for x in jax.tree_util.tree_leaves(parts)) > 20 * cells * 4
+  stripped = wrapper.strip_terrains(env_state)
+  assert all(np.size(x) == 0 for x in jax.tree_util.tree_leaves(wrapper.terrain_parts(stripped)))
+  blank = wrapper.with_terrain_parts(stripped, jax.tree_util.tree_map(np.zeros_like, parts))
+  back = train._restore_env_state(run, blank, env_state)
+  for name, a in parts.items():
+    for x, y in zip(jax.tree_util.tree_leaves(a),
+                    jax.tree_util.tree_leaves(wrapper.terrain_parts(back)[name])):
+      np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6, err_msg=name)
 
 
 def test_checkpoint_loads_into_the_rollout_api(full_run):
   out, summary = full_run
+  # the end of training exports the policy alone (normaliser + policy
+  # parameters): small enough to commit, loaded without any env state
+  policy_bytes = sum(os.path.getsize(os.path.join(d, f))
+                     for d, _, fs in os.walk(os.path.join(out, "policy")) for f in fs)
+  assert 0 < policy_bytes < 1_000_000, policy_bytes
   run, params = train.load_policy(out, CFG)
   res = rollout.evaluate(run.env, run.policy, params, jax.random.PRNGKey(0), envs_per_family=2,
                          max_steps=10, verbose=False)
@@ -117,3 +138,20 @@ def test_cli_help_documents_every_flag(capsys):
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed"):
     assert flag in text
+
+
+def test_config_rebuilds_from_its_recipe():
+  from mjx_loco import checkpoint
+  cfg = train.make_config("cpu", "single_family", num_envs=8, seed=3, families=("flat",),
+                          checkpoint_every=5, learning_rate=1e-4)
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]  # as a checkpoint's meta holds it
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json())
+  assert again.ppo.learning_rate == 1e-4 and again.checkpoint_every == 5
+
+
+def test_hand_made_config_needs_cfg_to_load(full_run):
+  out, _ = full_run  # CFG = make_config(...) then edited: its recipe does not rebuild it
+  with pytest.raises(ValueError, match="another configuration"):
+    train.load_policy(out)
