@@ -291,6 +291,8 @@ class TerrainConfig:
     difficulty: default difficulty in [0, 1] when a call passes none.
     d0: start-to-target horizontal distance bounds (m), drawn uniformly.
     success_radius: r_g (m), task complete when the CoM is this close.
+    max_bearing: the target's bearing from the start heading is drawn in
+      [-max_bearing, max_bearing) (rad); pi (default): any direction.
     border: width (m) of the band at the grid's edge outside the usable area.
     spawn_radius: radius (m) of the flat-enough patch at start and target.
     spawn_flatness: max relief (m) of H inside a spawn patch.
@@ -313,6 +315,7 @@ class TerrainConfig:
   difficulty: float = 1.0
   d0: Bounds = Bounds(4.0, 8.0)
   success_radius: float = 0.5
+  max_bearing: float = math.pi
   border: float = 0.5
   spawn_radius: float = 0.35
   spawn_flatness: float = 0.04
@@ -339,6 +342,7 @@ class TerrainConfig:
         self._check_bounds(f"families.{name}.{f.name}", getattr(fam, f.name),
                            f.metadata["kind"])
     self._check_scalar("difficulty", self.difficulty, 0.0, 1.0)
+    self._check_scalar("max_bearing", self.max_bearing, 0.0, math.pi)
     for name in ("success_radius", "spawn_radius", "target_height", "max_step_height",
                  "robot_clearance"):
       self._check_scalar(name, getattr(self, name), 0.0, math.inf, open_lo=True)
@@ -1084,7 +1088,7 @@ def sample_layout(key: jax.Array, cfg: TerrainConfig) -> Layout:
   """Start, yaw, bearing, d_0 and target (see the module doc)."""
   k_yaw, k_bear, k_d, k_mid = jax.random.split(key, 4)
   yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
-  bearing = jax.random.uniform(k_bear, (), minval=-jnp.pi, maxval=jnp.pi)
+  bearing = jax.random.uniform(k_bear, (), minval=-cfg.max_bearing, maxval=cfg.max_bearing)
   d0 = jax.random.uniform(k_d, (), minval=cfg.d0.lo, maxval=cfg.d0.hi)
   theta = yaw + bearing
   u = jnp.stack([jnp.cos(theta), jnp.sin(theta)])

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -77,14 +78,18 @@ class TrainConfig:
 
 
 CPU_NOISE_STD = 0.2
-CPU_RESIDUAL_SCALE = 0.2
-CPU_FALL_PENALTY = 10.0
-CPU_SUCCESS_BONUS = 20.0
+CPU_MAX_BEARING = math.pi / 3
+CPU_RESIDUAL_SCALE = 0.35  # the paper's
+CPU_FALL_PENALTY = 100.0
+CPU_SUCCESS_BONUS = 100.0
 
 
 def cpu_env_config() -> nav_env.EnvConfig:
   base = nav_env.env_preset("tiny")
-  terr = dataclasses.replace(base.terrain, weights={"flat": 1.0})
+  # Targets within +-60 deg of the start heading (the GPU preset: any
+  # direction): a minutes-long CPU run can learn to steer and stop, not to
+  # turn around.
+  terr = dataclasses.replace(base.terrain, weights={"flat": 1.0}, max_bearing=CPU_MAX_BEARING)
   # Shaping (off in the paper preset): with discount 0.99 at 100 Hz the
   # horizon is ~1 s, so the paper's reward alone barely tells a fall or a
   # success (both end the progress stream) from walking on; a fall penalty
@@ -234,13 +239,20 @@ def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
 
 
 def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,
-          evaluate: bool = True, stop_after: Optional[int] = None) -> dict:
+          evaluate: bool = True, stop_after: Optional[int] = None,
+          max_minutes: Optional[float] = None) -> dict:
   """Run (or continue) training; returns a summary dict.
 
   ``stop_after`` ends the process-side loop after that many iterations of
   this call (used to simulate a killed run in tests); checkpoints are
   written every ``checkpoint_every`` iterations and at the end.
+  ``max_minutes``: a wall-clock budget for this call's training loop; when
+  spent, the run ends early as if complete (checkpoint, exported policy,
+  curve, evaluation; ``summary['stopped_early']``) and ``--resume`` can
+  continue it to ``num_timesteps`` later.
   """
+  if max_minutes is not None and not max_minutes > 0:
+    raise ValueError(f"max_minutes={max_minutes!r} is invalid: accepted range is (0, inf)")
   os.makedirs(out_dir, exist_ok=True)
   ckpt_dir = os.path.join(resume or out_dir, "checkpoints")
   start_it = 0
@@ -295,19 +307,23 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
         if isinstance(v, (int, float)) and v is not None:
           writer.add_scalar(k.replace("episode/", "episode_"), v, line["env_steps"])
     bar(line)
-    if it % cfg.checkpoint_every == 0 or it == cfg.num_iterations:
+    out_of_time = max_minutes is not None and time.perf_counter() - wall0 > 60 * max_minutes
+    if it % cfg.checkpoint_every == 0 or it == cfg.num_iterations or out_of_time:
       checkpoint.save(os.path.join(out_dir, "checkpoints"), it,
                       _checkpoint_tree(run, state, env_state),
                       {"iteration": it, "config": cfg.to_json(),
                        "devices": run.trainer.num_devices})
     if stop_after is not None and done_here >= stop_after:
       break
+    if out_of_time:
+      summary["stopped_early"] = f"max_minutes={max_minutes} spent at iteration {it}"
+      break
   if writer is not None:
     writer.close()
   summary["iterations"] = it
   summary["env_steps"] = int(np.asarray(state.env_steps)[0])
   summary["params"] = run.trainer.policy_params(state)
-  if it >= cfg.num_iterations:
+  if it >= cfg.num_iterations or "stopped_early" in summary:
     export_policy(run, summary["params"], out_dir, it,
                   {"iteration": it, "env_steps": summary["env_steps"], "config": cfg.to_json()})
     plot_curve(lines, os.path.join(out_dir, "curve.png"))
@@ -315,8 +331,8 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
       summary["eval_end"] = evaluate_policy(run, summary["params"], cfg.seed + 1,
                                             cfg.eval_envs_per_family)
     with open(os.path.join(out_dir, "eval.json"), "w") as f:
-      json.dump({k: v for k, v in summary.items() if k.startswith("eval")}, f, indent=1,
-                default=_json_default)
+      json.dump({k: v for k, v in summary.items() if k.startswith("eval") or k in (
+                 "stopped_early", "env_steps", "iterations")}, f, indent=1, default=_json_default)
   return summary
 
 
@@ -431,6 +447,10 @@ def main(argv=None):
   p.add_argument("--epochs", type=int, default=None, help="SGD passes over each batch")
   p.add_argument("--learning-rate", type=float, default=None, help="Adam learning rate")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
+  p.add_argument("--minutes", type=float, default=None,
+                 help="wall-clock budget of this call's training loop: when spent, end early "
+                      "as if complete (checkpoint, policy export, curve, evaluation); "
+                      "--resume continues to --steps later")
   p.add_argument("--no-eval", action="store_true", help="skip the evaluations before and after")
   p.add_argument("--no-progress", action="store_true", help="no progress bar")
   p.add_argument("--distributed", action="store_true",
@@ -450,7 +470,7 @@ def main(argv=None):
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)
   summary = train(cfg, args.out, args.resume, progress=not args.no_progress,
-                  evaluate=not args.no_eval)
+                  evaluate=not args.no_eval, max_minutes=args.minutes)
   for key in ("eval_start", "eval_end"):
     if key in summary:
       print(key, json.dumps(summary[key], default=_json_default)[:2000])

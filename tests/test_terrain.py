@@ -688,6 +688,7 @@ BAD = [
     (dict(d0=B(4.0, 20.0)), "d0.hi", "accepted range"),
     (dict(success_radius=-0.5), "success_radius", "(0, inf]"),
     (dict(difficulty=1.5), "difficulty", "[0, 1]"),
+    (dict(max_bearing=4.0), "max_bearing", "accepted range"),
     (dict(schedule="random"), "schedule", "accepted values"),
     (dict(path_stride=0), "path_stride", "integers"),
     (dict(keepout=0.1), "keepout", "accepted range"),
@@ -724,3 +725,16 @@ def test_preview_cli(tmp_path, capsys):
   import matplotlib.image
   img = matplotlib.image.imread(str(path))
   assert img.shape[0] > 200 and img.std() > 0.05
+
+
+def test_max_bearing_bounds_the_target_direction():
+  cfg = T.TerrainConfig(max_bearing=math.pi / 4)
+  lay = jax.jit(jax.vmap(lambda k: T.sample_layout(k, cfg)))(
+      jax.random.split(jax.random.PRNGKey(3), 2000))
+  bearing = np.asarray(lay.bearing)
+  assert np.all(np.abs(bearing) <= math.pi / 4 + 1e-6)
+  assert bearing.min() < -0.7 and bearing.max() > 0.7  # spread over the whole range
+  # the target lies on that bearing from the start heading
+  delta = np.asarray(lay.target - lay.start)
+  seen = np.angle(np.exp(1j * (np.arctan2(delta[:, 1], delta[:, 0]) - np.asarray(lay.yaw))))
+  np.testing.assert_allclose(seen, bearing, atol=1e-4)

@@ -120,6 +120,8 @@ def test_bad_settings_raise_before_compiling(tmp_path):
     train.make_config("cpu", num_envs=6, num_minibatches=4)
   with pytest.raises(ValueError, match="num_timesteps"):
     train.make_config("cpu", num_timesteps=1)
+  with pytest.raises(ValueError, match="max_minutes"):
+    train.train(CFG, str(tmp_path), max_minutes=0)
   with pytest.raises(ValueError, match="resume.*no checkpoint"):
     train.train(CFG, str(tmp_path), resume=str(tmp_path), progress=False)
 
@@ -136,7 +138,7 @@ def test_cli_help_documents_every_flag(capsys):
     train.main(["--help"])
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
-               "--resume", "--distributed"):
+               "--resume", "--distributed", "--minutes"):
     assert flag in text
 
 
@@ -155,3 +157,18 @@ def test_hand_made_config_needs_cfg_to_load(full_run):
   out, _ = full_run  # CFG = make_config(...) then edited: its recipe does not rebuild it
   with pytest.raises(ValueError, match="another configuration"):
     train.load_policy(out)
+
+
+def test_time_budget_ends_the_run_early_and_resume_finishes_it(full_run, tmp_path):
+  _, full = full_run
+  out = str(tmp_path / "budget")
+  # a budget spent by the first iteration: it ends there as if complete
+  first = train.train(CFG, out, progress=False, evaluate=False, max_minutes=1e-6)
+  assert first["iterations"] == 1 and "stopped_early" in first
+  assert os.listdir(os.path.join(out, "checkpoints")) == ["1"]
+  assert os.path.isdir(os.path.join(out, "policy"))
+  assert "stopped_early" in json.load(open(os.path.join(out, "eval.json")))
+  resumed = train.train(CFG, out, resume=out, progress=False, evaluate=False)
+  assert resumed["iterations"] == 4 and "stopped_early" not in resumed
+  for a, b in zip(_params(full), _params(resumed)):
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
