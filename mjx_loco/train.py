@@ -5,19 +5,25 @@ every environment at every episode (``mjx_loco.env``), with the paper's
 architecture (``mjx_loco.networks``) and Brax's PPO pieces in our own outer
 loop (``mjx_loco.ppo``). Presets:
 
-  cpu (default)  a few minutes on 2 CPU cores: flat tasks on a 6 x 6 m grid,
-                 500 Hz physics, 16 x 8 LiDAR, 16 envs.
+  cpu (default)  about 8 minutes on 2 CPU cores (compiles included): flat
+                 tasks on a 6 x 6 m grid with targets within +-60 deg of the
+                 start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
+                 122,880 env steps; shaped reward (fall penalty and success
+                 bonus, CPU_* constants below).
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
-                 16 x 32 LiDAR, 4096 envs.
+                 16 x 32 LiDAR, 4096 envs; the paper's reward (progress).
 
 Variants (the paper's ablations; any preset): full, reactive (no PMTG),
 blind (no LiDAR input), sequential (one family at a time), single_family
 (``--families`` names it), curriculum (legged_gym-style difficulty levels).
 
 Outputs in ``--out``: ``metrics.jsonl`` (one line per iteration),
-TensorBoard events, ``curve.png`` (training curve), ``checkpoints/`` (orbax;
-``--resume DIR`` continues a killed run to the same total steps), and
-``eval.json`` (deterministic evaluation before and after training).
+TensorBoard events, ``curve.png`` (training curve), ``checkpoints/`` (orbax,
+full state without terrains, which regenerate from task keys; ``--resume
+DIR`` continues a killed run to the same total steps), ``policy/`` (the
+final normaliser and policy parameters alone: small, ``load_policy(DIR)``
+reads it) and ``eval.json`` (deterministic evaluation before and after
+training, beside the open-loop TG).
 """
 
 from __future__ import annotations
@@ -93,7 +99,8 @@ def cpu_env_config() -> nav_env.EnvConfig:
   # Shaping (off in the paper preset): with discount 0.99 at 100 Hz the
   # horizon is ~1 s, so the paper's reward alone barely tells a fall or a
   # success (both end the progress stream) from walking on; a fall penalty
-  # and a success bonus, each worth ~0.1-0.2 m of progress, say it.
+  # and a success bonus, each worth 1 m of progress (the progress reward
+  # sums to 100 per metre at 100 Hz), say it.
   reward = nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
   pmtg_cfg = dataclasses.replace(base.pmtg, residual_scale=CPU_RESIDUAL_SCALE)
   return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(), pmtg=pmtg_cfg,
@@ -118,7 +125,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     env_cfg = cpu_env_config()
     ppo_cfg = ppo.PPOConfig(num_envs=16, unroll_length=16, num_minibatches=4,
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
-    steps = 16 * 16 * 60
+    steps = 16 * 16 * 480
     ckpt = 20
     eval_envs = 8
   else:
