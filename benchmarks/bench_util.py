@@ -13,3 +13,12 @@ def peak_bytes():
   except Exception:  # CPU backends may not report
     stats = {}
   return stats.get("peak_bytes_in_use")
+
+
+def own_peak(before, after):
+  """A measurement's own peak: ``after`` where it raised the process-wide
+  peak above ``before`` (the value read when it began), else None (an
+  earlier, bigger measurement set the peak)."""
+  if not after or (before is not None and after <= before):
+    return None
+  return after

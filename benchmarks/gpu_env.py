@@ -68,6 +68,7 @@ def _time(fn, *args):
 
 def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
             repeats: int = 3) -> dict:
+  peak_before = bench_util.peak_bytes()
   nav = E.NavEnv(cfg)
   fresh = E.wrap_for_training(nav, episode_length)
   never = E.wrap_for_training(nav, None)
@@ -109,8 +110,10 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   out["pool_refresh_overhead"] = round(out["pool_only"]["run_s"] / plain - 1.0, 4)
   out["auto_reset_overhead"] = round(out["resets"]["run_s"] / plain - 1.0, 4)
   peak = bench_util.peak_bytes()
+  own = bench_util.own_peak(peak_before, peak)  # None: an earlier size set the process peak
   out["peak_bytes"] = peak
-  out["peak_bytes_per_env"] = round(peak / num_envs) if peak else None
+  out["peak_bytes_is_this_rows"] = own is not None
+  out["peak_bytes_per_env"] = round(own / num_envs) if own else None
   return out
 
 

@@ -72,6 +72,7 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
     (d, _), _ = jax.lax.scan(body, (d, key), (), length=policy_steps)
     return d
 
+  peak_before = bench_util.peak_bytes()
   t0 = time.perf_counter()
   d = run(data, hdata, jax.random.PRNGKey(1))
   jax.block_until_ready(d.qpos)
@@ -83,6 +84,9 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
   env_sps = num_envs * policy_steps / dt
   phys_sps = env_sps * physics.action_repeat
   peak = bench_util.peak_bytes()
+  # memory_stats' peak is the process's so far: it is this row's own peak
+  # only where this row raised it (else an earlier, bigger row set it).
+  own_peak = bench_util.own_peak(peak_before, peak)
   finite = bool(jnp.all(jax.vmap(robot.is_finite)(d)))
   return dict(label=label, num_envs=num_envs, physics_dt=physics.physics_dt,
               action_repeat=physics.action_repeat, iterations=physics.iterations,
@@ -91,7 +95,8 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
               env_steps_per_s=round(env_sps), physics_steps_per_s=round(phys_sps),
               sim_seconds_per_s=round(phys_sps * physics.physics_dt, 1),
               compile_plus_first_run_s=round(compile_s, 1), run_s=round(dt, 3),
-              peak_bytes=peak, peak_bytes_per_env=(round(peak / num_envs) if peak else None),
+              peak_bytes=peak, peak_bytes_is_this_rows=own_peak is not None,
+              peak_bytes_per_env=(round(own_peak / num_envs) if own_peak else None),
               finite=finite)
 
 
