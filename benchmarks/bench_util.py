@@ -22,3 +22,11 @@ def own_peak(before, after):
   if not after or (before is not None and after <= before):
     return None
   return after
+
+
+def write_report(report: dict, path) -> None:
+  """Write a benchmark report as indented JSON (nothing when ``path`` is None)."""
+  if path:
+    import json
+    with open(path, "w") as f:
+      json.dump(report, f, indent=1)

@@ -162,9 +162,7 @@ def main(argv=None):
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else None
   report = {}
   run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats)
-  if args.json:
-    with open(args.json, "w") as f:
-      json.dump(report, f, indent=1)
+  bench_util.write_report(report, args.json)
   return report
 
 

@@ -144,31 +144,29 @@ def run_optional(report, quick, module, key):
                                       if isinstance(v, (int, float, str, bool))})), flush=True)
 
 
+def _json_lines(cmd, name):
+  """The JSON lines a peer subprocess prints (echoed), plus its error if it failed."""
+  proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+  rows = []
+  for line in proc.stdout.splitlines():
+    if line.startswith("{"):
+      rows.append(json.loads(line))
+      print(line, flush=True)
+  if proc.returncode != 0:
+    rows.append({"env": name, "error": proc.stderr[-2000:]})
+  return rows
+
+
 def run_peers(report, peers_dir, sizes, names, ppo_name=None, ppo_steps=0):
   script = os.path.join(peers_dir, "playground_bench.py")
   if not os.path.exists(script):
     report["peers"] = {"skipped": f"{script} missing"}
     return
-  ppo = []
-  if ppo_name:
-    proc = subprocess.run([sys.executable, script, "ppo", ppo_name, str(ppo_steps)],
-                          capture_output=True, text=True, timeout=900)
-    for line in proc.stdout.splitlines():
-      if line.startswith("{"):
-        ppo.append(json.loads(line))
-        print(line, flush=True)
-    if proc.returncode != 0:
-      ppo.append({"env": ppo_name, "error": proc.stderr[-2000:]})
+  ppo = _json_lines([sys.executable, script, "ppo", ppo_name, str(ppo_steps)],
+                     ppo_name) if ppo_name else []
   out = []
   for name in names:
-    cmd = [sys.executable, script, "env", name, ",".join(map(str, sizes))]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    for line in proc.stdout.splitlines():
-      if line.startswith("{"):
-        out.append(json.loads(line))
-        print(line, flush=True)
-    if proc.returncode != 0:
-      out.append({"env": name, "error": proc.stderr[-2000:]})
+    out += _json_lines([sys.executable, script, "env", name, ",".join(map(str, sizes))], name)
   # The peer's solver settings, for the matched comparison.
   probe = subprocess.run([sys.executable, "-c", (
       "import sys; sys.path.insert(0, %r); import playground_bench; "

@@ -88,9 +88,7 @@ def main(argv=None):
   report = {}
   run(report, args.quick, args.envs, args.iterations)
   print(json.dumps(report))
-  if args.json:
-    with open(args.json, "w") as f:
-      json.dump(report, f, indent=1)
+  bench_util.write_report(report, args.json)
   return report
 
 
