@@ -16,7 +16,11 @@ from mjx_loco import checkpoint, compat, networks, ppo  # noqa: E402
 
 CFG = ppo.PPOConfig(num_envs=8, unroll_length=10, num_minibatches=2, num_updates_per_batch=2,
                     learning_rate=1e-3)
-NET = networks.NetworkConfig(encoder_sizes=(8, 4), policy_sizes=(16,), value_sizes=(16,))
+# Brax's own initialisation of the last layer (scale 1): the toy must learn in
+# 40 tiny iterations; the x0.01 default (an initial policy near the action
+# offset, for the robot) starts its mean too flat for that.
+NET = networks.NetworkConfig(encoder_sizes=(8, 4), policy_sizes=(16,), value_sizes=(16,),
+                             policy_head_init_scale=1.0)
 
 
 def make_trainer(cfg=CFG):
