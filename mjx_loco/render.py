@@ -124,8 +124,12 @@ def _make_parent(path: str) -> None:
 
 
 def ffmpeg_available() -> bool:
-  """True when mediapy finds the ffmpeg program (or imageio-ffmpeg ships one)."""
-  import mediapy
+  """True when mediapy (the ``video`` extra) is installed and finds the
+  ffmpeg program (or imageio-ffmpeg ships one)."""
+  try:
+    import mediapy  # optional: pip install -e ".[video]"
+  except ImportError:
+    return False
   if mediapy.video_is_available():
     return True
   try:
@@ -176,8 +180,9 @@ def check_video_args(run_dir: str, out: Optional[str] = None, strip: Optional[st
         raise ValueError(f"width={width}, height={height} is invalid for .mp4: accepted are "
                          "even sizes (H.264 4:2:0)")
       if not ffmpeg_available():
-        raise ValueError(f"out={out!r} is invalid here: .mp4 needs the ffmpeg program, which "
-                         "is missing (install it, e.g. 'apt-get install ffmpeg', or "
+        raise ValueError(f"out={out!r} is invalid here: .mp4 needs mediapy and the ffmpeg "
+                         "program, one of them is missing (pip install -e '.[video]' and "
+                         "e.g. 'apt-get install ffmpeg', or "
                          "write a .gif or a --strip .png, which need no ffmpeg)")
   if strip is not None and os.path.splitext(strip)[1].lower() != ".png":
     raise ValueError(f"strip={strip!r} is invalid: accepted extension is .png")
@@ -413,8 +418,8 @@ def write_video(path: str, frames: np.ndarray, fps: int) -> None:
                    loop=0)
   elif ext == ".mp4":
     if not ffmpeg_available():
-      raise ValueError(f"out={path!r} is invalid here: .mp4 needs the ffmpeg program, which is "
-                       "missing (write a .gif or a --strip .png instead)")
+      raise ValueError(f"out={path!r} is invalid here: .mp4 needs mediapy and the ffmpeg "
+                       "program (write a .gif or a --strip .png instead)")
     import mediapy
     mediapy.write_video(path, frames, fps=fps)
   else:
