@@ -188,6 +188,24 @@ class Run:
     self.policy = rollout.brax_policy(self.trainer.make_policy)
 
 
+_RUNS: dict = {}
+_RUNS_KEPT = 2
+
+
+def cached_run(cfg: TrainConfig) -> Run:
+  """The ``Run`` of ``cfg``, shared by the train/resume/load calls of one
+  process: a Run holds no training state, only the env and the compiled
+  trainer, so a resumed or reloaded run in the same process (a notebook, the
+  tests) reuses its compilations instead of building and compiling again.
+  The last ``_RUNS_KEPT`` configurations are kept."""
+  key = checkpoint.config_fingerprint(cfg.to_json())
+  if key not in _RUNS:
+    while len(_RUNS) >= _RUNS_KEPT:
+      _RUNS.pop(next(iter(_RUNS)))
+    _RUNS[key] = Run(cfg)
+  return _RUNS[key]
+
+
 def _checkpoint_tree(run: "Run", state, env_state):
   """What a checkpoint holds: the training state and the env state without
   its terrains (GBs at thousands of envs), which regenerate from task keys."""
@@ -274,7 +292,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
                        "configuration (accepted: the same preset, variant and flags)")
     out_dir = resume
 
-  run = Run(cfg)
+  run = cached_run(cfg)
   t_compile = time.perf_counter()
   state, env_state = run.trainer.init(cfg.seed)
   if resume is not None:
@@ -366,7 +384,7 @@ def load_policy(run_dir: str, cfg: Optional[TrainConfig] = None):
   if checkpoint.config_fingerprint(meta["config"]) != checkpoint.config_fingerprint(cfg.to_json()):
     raise ValueError(f"run_dir={run_dir!r} is invalid: written with another configuration "
                      "(pass the TrainConfig it was trained with)")
-  run = Run(cfg)
+  run = cached_run(cfg)
   if source == policy_dir:
     like = _policy_template(run)
     restored, _ = checkpoint.load(policy_dir, like)

@@ -161,6 +161,9 @@ def test_hand_made_config_needs_cfg_to_load(full_run):
 
 def test_time_budget_ends_the_run_early_and_resume_finishes_it(full_run, tmp_path):
   _, full = full_run
+  # the same config in one process: one Run (env + compiled trainer) serves
+  # every train/resume/load call
+  assert train.cached_run(CFG) is train.cached_run(CFG)
   out = str(tmp_path / "budget")
   # a budget spent by the first iteration: it ends there as if complete
   first = train.train(CFG, out, progress=False, evaluate=False, max_minutes=1e-6)
