@@ -5,7 +5,9 @@ every environment at every episode (``mjx_loco.env``), with the paper's
 architecture (``mjx_loco.networks``) and Brax's PPO pieces in our own outer
 loop (``mjx_loco.ppo``). Presets:
 
-  cpu (default)  about 8 minutes on 2 CPU cores (compiles included): flat
+  cpu (default)  a 469 s training loop (compilation included) plus its two
+                 evaluations on 2 shared CPU cores
+                 (experiments/results/cpu_default_2026-12-13): flat
                  tasks on a 6 x 6 m grid with targets within +-60 deg of the
                  start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
                  122,880 env steps; shaped reward (fall penalty and success
@@ -85,7 +87,6 @@ class TrainConfig:
 
 CPU_NOISE_STD = 0.2
 CPU_MAX_BEARING = math.pi / 3
-CPU_RESIDUAL_SCALE = 0.35  # the paper's
 CPU_FALL_PENALTY = 100.0
 CPU_SUCCESS_BONUS = 100.0
 
@@ -102,8 +103,7 @@ def cpu_env_config() -> nav_env.EnvConfig:
   # and a success bonus, each worth 1 m of progress (the progress reward
   # sums to 100 per metre at 100 Hz), say it.
   reward = nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
-  pmtg_cfg = dataclasses.replace(base.pmtg, residual_scale=CPU_RESIDUAL_SCALE)
-  return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(), pmtg=pmtg_cfg,
+  return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(),
                              privileged_obs=False, action_offset="open_loop_gait",
                              pool_size=16, pool_refresh=2, reward=reward)
 
