@@ -174,9 +174,18 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
 class Run:
   """Environment, trainer and state of one training run."""
 
-  def __init__(self, cfg: TrainConfig):
+  def __init__(self, cfg: TrainConfig, like: Optional["Run"] = None):
     compat.install()
     self.cfg = cfg
+    if like is not None and _compiled_key(like.cfg) == _compiled_key(cfg):
+      # Same environment, networks and PPO settings (only the seed, length,
+      # logging or recipe differ): share its env, trainer and policy object,
+      # so nothing is traced or compiled again. (A second trainer would be
+      # traced anew, and JAX does not always lower a re-trace to the same
+      # text: the persistent compilation cache can miss.)
+      self.env, self.train_env = like.env, like.train_env
+      self.trainer, self.policy = like.trainer, like.policy
+      return
     self.env = nav_env.NavEnv(cfg.env)
     self.train_env = nav_env.wrap_for_training(self.env)
     self.trainer = ppo.Trainer(
@@ -192,17 +201,25 @@ _RUNS: dict = {}
 _RUNS_KEPT = 2
 
 
+def _compiled_key(cfg: TrainConfig) -> tuple:
+  """What a Run's env and compiled trainer depend on."""
+  return (cfg.env, cfg.net, cfg.ppo)
+
+
 def cached_run(cfg: TrainConfig) -> Run:
   """The ``Run`` of ``cfg``, shared by the train/resume/load calls of one
   process: a Run holds no training state, only the env and the compiled
   trainer, so a resumed or reloaded run in the same process (a notebook, the
   tests) reuses its compilations instead of building and compiling again.
-  The last ``_RUNS_KEPT`` configurations are kept."""
+  The last ``_RUNS_KEPT`` configurations are kept. Configurations that
+  differ only in what the trainer does not depend on (seed, length,
+  checkpointing, recipe: ``_compiled_key``) share one env and trainer."""
   key = checkpoint.config_fingerprint(cfg.to_json())
   if key not in _RUNS:
+    like = next((r for r in _RUNS.values() if _compiled_key(r.cfg) == _compiled_key(cfg)), None)
     while len(_RUNS) >= _RUNS_KEPT:
       _RUNS.pop(next(iter(_RUNS)))
-    _RUNS[key] = Run(cfg)
+    _RUNS[key] = Run(cfg, like)
   return _RUNS[key]
 
 
