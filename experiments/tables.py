@@ -44,6 +44,9 @@ the git revision -- ``MJX_LOCO_REV`` overrides ``git rev-parse --short
 HEAD`` --, seeds, device kind, command line, date, and training wall
 seconds per row).
 
+Training calls pass ``evaluate=False`` to ``train.train`` (its own
+evaluation on the training families, before and after, would be repeated
+by every chained ``--minutes`` call); the tables' evaluation is the scenes'.
 Each run directory also gets ``experiment_run.json`` (the arguments that
 rebuild its config: ``load_run``) and ``train_calls.jsonl`` (one line per
 training call: wall seconds, iterations before and after, revision).
@@ -309,7 +312,7 @@ def train_row_seed(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = T
             flush=True)
     t0 = time.perf_counter()
     summary = train.train(cfg, path, resume=path if status == "unfinished" else None,
-                          progress=verbose and not exp.smoke, evaluate=not exp.smoke,
+                          progress=verbose and not exp.smoke, evaluate=False,
                           max_minutes=exp.minutes)
     wall = time.perf_counter() - t0
     before = _ledger(path)
@@ -402,6 +405,11 @@ def shared_policy(run):
   return _POLICIES[key]
 
 
+def _floats(values) -> list:
+  """float32 values as the shortest decimals that give them back (compact JSON)."""
+  return [float(str(np.float32(x))) for x in np.asarray(values).ravel()]
+
+
 def _hash(obj) -> str:
   return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -438,7 +446,7 @@ def evaluate_run(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = Tru
   res = rollout.evaluate(env, policy, params, jax.random.PRNGKey(EVAL_SEED), tasks=tasks,
                          labels=labels, max_steps=cap, verbose=False)
   wall = time.perf_counter() - t0
-  episodes = {s: {k: [float(x) for x in np.asarray(res.episodes[k])[res.labels == s]]
+  episodes = {s: {k: _floats(np.asarray(res.episodes[k])[res.labels == s])
                   for k in EPISODE_FIELDS} for s in SCENES}
   if verbose:
     print(f"[{exp.table}] {row.run_id} seed {seed}: tcr " + ", ".join(
@@ -625,10 +633,10 @@ def run_experiment(exp: ExperimentConfig, argv: Sequence[str] = (), verbose: boo
   return results
 
 
-def _write_json(path: str, obj) -> None:
+def _write_json(path: str, obj, indent: Optional[int] = None) -> None:
   os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   with open(path, "w") as f:
-    json.dump(obj, f, indent=1)
+    json.dump(obj, f, indent=indent)
 
 
 def notes(exp: ExperimentConfig, results: dict) -> str:

@@ -153,16 +153,6 @@ def test_pmtg_improvement_and_markdown():
   assert md[2].startswith("| full | **0.60 ± 0.10** |") and "**" not in md[3]
 
 
-def test_runs_differing_only_in_seed_share_one_trainer():
-  from mjx_loco import train
-  cfgs = [tables.run_config("cpu", tables.Row("r", "full"), s, smoke=True) for s in (5, 6)]
-  a, b = (train.cached_run(c) for c in cfgs)
-  assert a is not b and a.cfg.seed == 5 and b.cfg.seed == 6
-  assert a.trainer is b.trainer and a.policy is b.policy
-  blind = train.cached_run(tables.run_config("cpu", tables.Row("b", "blind"), 5, smoke=True))
-  assert blind.trainer is not a.trainer
-
-
 # ----------------------------------------------------------------------------
 # Smoke runs, end to end
 
@@ -298,3 +288,16 @@ def test_foot_heights_figure_and_traces(smoke):
     assert np.all(np.isfinite(h)) and np.all(np.abs(h) < 0.5)
     assert tr["outcome"] in foot_heights.OUTCOMES + ("running",)
   assert res["runs"]["PMTG (full)"]["run_dir"].endswith("full_seed0")
+
+
+def test_runs_differing_only_in_seed_share_one_trainer(smoke):
+  # Last in this module: the full smoke run's compiled trainer is then among
+  # train.cached_run's kept Runs, and tests/test_train.py's tiny run (the
+  # same env, networks and PPO settings) shares it in the same process.
+  from mjx_loco import train
+  cfgs = [tables.run_config("cpu", tables.Row("r", "full"), s, smoke=True) for s in (5, 6)]
+  a, b = (train.cached_run(c) for c in cfgs)
+  assert a is not b and a.cfg.seed == 5 and b.cfg.seed == 6
+  assert a.trainer is b.trainer and a.policy is b.policy
+  blind = tables.run_config("cpu", tables.Row("b", "blind"), 5, smoke=True)
+  assert train._compiled_key(blind) != train._compiled_key(cfgs[0])
