@@ -11,10 +11,12 @@ import gpu_suite  # noqa: E402
 
 def test_gpu_suite_quick_physics(tmp_path):
   out = tmp_path / "suite.json"
-  report = gpu_suite.main(["--quick", "--sections", "physics", "--sizes", "2", "--out", str(out)])
+  # two of the four rows (each compiles its own physics): the preset swap
+  # and the extra shin geoms; the others are config values of the same code
+  report = gpu_suite.main(["--quick", "--sections", "physics", "--sizes", "2", "--physics",
+                           "fast,paper+shin_collision", "--out", str(out)])
   rows = report["physics"]
-  labels = {r["label"] for r in rows}
-  assert {"paper", "fast", "paper+shin_collision", "matched_playground_dt"} <= labels
+  assert {r["label"] for r in rows} == {"fast", "paper+shin_collision"}
   for r in rows:
     assert r["finite"] and r["physics_steps_per_s"] > 0 and r["num_envs"] == 2
   assert json.loads(out.read_text())["physics"] == rows

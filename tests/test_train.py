@@ -61,7 +61,7 @@ def test_killed_and_resumed_run_matches_uninterrupted(full_run, tmp_path):
 
 
 def test_terrains_change_per_env_as_episodes_end():
-  run = train.Run(CFG)
+  run = train.cached_run(CFG)  # the compiled trainer of the other tests
   state, env_state = run.trainer.init(CFG.seed)
   keys = [np.asarray(env_state.info["task"].key)]
   for _ in range(3):
