@@ -540,12 +540,13 @@ def plot_heatmap(names: Sequence[str], summaries: Sequence[dict], path: str, tit
   values = np.array([[s[c]["mean"] for c in COLUMNS] for s in summaries])
   fig, ax = plt.subplots(figsize=(1.15 * len(COLUMNS) + 2.2, 0.55 * len(names) + 1.6))
   ax.imshow(values, cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
-  best = values.max(axis=0) if len(names) > 1 else np.full(len(COLUMNS), np.inf)
+  shown = np.round(values, 2)   # bold as in table.md: the best value as printed
+  best = shown.max(axis=0) if len(names) > 1 else np.full(len(COLUMNS), np.inf)
   for i, s in enumerate(summaries):
     for j, c in enumerate(COLUMNS):
       ax.text(j, i, f"{s[c]['mean']:.2f}\n± {s[c]['std_seeds']:.2f}", ha="center",
               va="center", fontsize=8,
-              fontweight="bold" if np.isclose(values[i, j], best[j]) else "normal")
+              fontweight="bold" if shown[i, j] == best[j] else "normal")
   ax.set_xticks(range(len(COLUMNS)), [c.replace("_", " ") for c in COLUMNS], rotation=30,
                 ha="right")
   ax.set_yticks(range(len(names)), names)
