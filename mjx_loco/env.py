@@ -1000,15 +1000,19 @@ class NavEnv(Env):
     rng, k_noise = jax.vmap(jax.random.split, out_axes=1)(info["rng"])
 
     def scan_all():
-      def one(d, h, p, k, ok):
+      def safe(d, ok):
         # A NaN pose would send every ray to its iteration cap: cast from a
         # harmless pose instead (the observation is zeroed anyway).
-        d = d.replace(site_xpos=jnp.where(ok, d.site_xpos, 0.0),
-                      site_xmat=jnp.where(ok, d.site_xmat, jnp.eye(3)),
-                      geom_xpos=jnp.where(ok, d.geom_xpos, 0.0),
-                      geom_xmat=jnp.where(ok, d.geom_xmat, jnp.eye(3)))
-        return lidar.scan(cfg.lidar, cfg.grid, self.mx, d, h, k, p)
-      return jax.vmap(one)(data, hfield, info["pyramid"], k_noise, finite)
+        return d.replace(site_xpos=jnp.where(ok, d.site_xpos, 0.0),
+                         site_xmat=jnp.where(ok, d.site_xmat, jnp.eye(3)),
+                         geom_xpos=jnp.where(ok, d.geom_xpos, 0.0),
+                         geom_xmat=jnp.where(ok, d.geom_xmat, jnp.eye(3)))
+      # One cast over the whole batch (same numbers as a per-env scan under
+      # vmap): it compacts the leftover rays across all environments, 3.3x
+      # faster than the vmapped per-env cast for 4096 envs on an H100
+      # (benchmarks/RESULTS.md, LiDAR).
+      return lidar.scan_batch(cfg.lidar, cfg.grid, self.mx, jax.vmap(safe)(data, finite),
+                              hfield, k_noise, info["pyramid"])
 
     lidar_state = lidar.update(cfg.lidar, info["lidar"], scan_all)
 

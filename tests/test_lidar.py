@@ -513,6 +513,19 @@ def test_scan_shape_range_misses_and_determinism(robot_env):
   # The same numbers through the per-env scan and the batched scan.
   one = jax.jit(lambda d, h, k: lidar.scan(cfg, grid, robot_env["mx"], d, h, k))
   np.testing.assert_allclose(np.asarray(one(data, hfield, jax.random.PRNGKey(0))), a, atol=1e-6)
+  # Row e of the batched scan (the env's) is env e's scan with keys[e]: two
+  # envs on different terrains and poses, each with its own key.
+  step = np.zeros(grid.shape, np.float32)
+  step[:, grid.ncol // 2 + 10:] = 0.3
+  hfields = jnp.stack([hfield, encode(grid, jnp.asarray(step))])
+  datas = [data, standing(robot_env, x=0.3, yaw=0.5)]
+  both = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *datas)
+  keys = jax.random.split(jax.random.PRNGKey(5), 2)
+  batch = np.asarray(jax.jit(lambda d, h, k: lidar.scan_batch(cfg, grid, robot_env["mx"], d, h, k))(
+      both, hfields, keys))
+  for e in range(2):
+    np.testing.assert_allclose(batch[e], np.asarray(one(datas[e], hfields[e], keys[e])), atol=1e-6)
+  assert np.any(batch[0] != batch[1])
 
 
 def test_noise_statistics():
