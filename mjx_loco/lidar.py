@@ -88,10 +88,12 @@ batch for two rounds, then 1% until done) so the finishing loop runs over
 few rays; rays that overflow a buffer carry on in the next one and finally
 in the full batch, so the result never depends on the buffer sizes.
 ``raycast_heightfield_batch`` compacts across all environments (the fast
-path: 0.57 ms for 4096 x 16 x 32 rays on an H100, ~14x faster than the
-naive march, ``benchmarks/gpu_lidar.py``); the single-terrain
-``raycast_heightfield`` gives the same numbers under ``vmap`` but compacts
-per environment, whose share of leftovers varies far more. Heights are read
+path: 7.0 ms for 4096 x 16 x 32 rays on an H100 on 2026-12-14, 3.3x faster
+than the per-env cast under ``vmap`` and as fast as a naive 200-sample
+march, which gets 1.6% of hit/miss wrong; ``benchmarks/gpu_lidar.py``,
+``benchmarks/RESULTS.md``); the single-terrain ``raycast_heightfield``
+gives the same numbers under ``vmap`` but compacts per environment, whose
+share of leftovers varies far more. Heights are read
 straight from ``hfield_data`` (decoded per gathered vertex), so a scan never
 makes a pass over the terrain.
 
