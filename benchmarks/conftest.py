@@ -1,8 +1,8 @@
 """Shared test set-up: a persistent JAX compilation cache and shared models.
 
 MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
-functions are shared across tests through session fixtures, and JAX's
-persistent cache keeps compilations between runs (CI starts empty).
+functions are shared across tests through module fixtures and
+``train.cached_run``. JAX's persistent cache is opt-in (see below).
 """
 
 import os
