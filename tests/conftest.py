@@ -1,4 +1,4 @@
-"""Shared test set-up: a persistent JAX compilation cache and shared models.
+"""Shared test set-up: shared models, an opt-in persistent JAX compilation cache.
 
 MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
 functions are shared across tests through module fixtures and
