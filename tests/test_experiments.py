@@ -291,9 +291,8 @@ def test_foot_heights_figure_and_traces(smoke):
 
 
 def test_runs_differing_only_in_seed_share_one_trainer(smoke):
-  # Last in this module: the full smoke run's compiled trainer is then among
-  # train.cached_run's kept Runs, and tests/test_train.py's tiny run (the
-  # same env, networks and PPO settings) shares it in the same process.
+  # Configurations that differ only in the seed share one env and trainer
+  # (train.cached_run): nothing is traced again for a second seed.
   from mjx_loco import train
   cfgs = [tables.run_config("cpu", tables.Row("r", "full"), s, smoke=True) for s in (5, 6)]
   a, b = (train.cached_run(c) for c in cfgs)
