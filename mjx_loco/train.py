@@ -5,13 +5,12 @@ every environment at every episode (``mjx_loco.env``), with the paper's
 architecture (``mjx_loco.networks``) and Brax's PPO pieces in our own outer
 loop (``mjx_loco.ppo``). Presets:
 
-  cpu (default)  a 469 s training loop (compilation included) plus its two
-                 evaluations on 2 shared CPU cores
-                 (experiments/results/cpu_default_2026-12-13): flat
-                 tasks on a 6 x 6 m grid with targets within +-60 deg of the
-                 start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
+  cpu (default)  about 10 minutes on 2 CPU cores, compilation and the two
+                 evaluations included (experiments/results/cpu_default_2026-12-14):
+                 flat tasks on a 6 x 6 m grid with targets within +-60 deg
+                 of the start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
                  122,880 env steps; shaped reward (fall penalty and success
-                 bonus, CPU_* constants below).
+                 bonus) and exploration noise 0.05 (CPU_* constants below).
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
                  16 x 32 LiDAR, 4096 envs; the paper's reward (progress).
 
@@ -85,7 +84,13 @@ class TrainConfig:
     return json.loads(json.dumps(dataclasses.asdict(self), default=str))
 
 
-CPU_NOISE_STD = 0.2
+# Exploration noise of the CPU preset (the Gaussian's initial std before
+# tanh). The open-loop trot is fragile under i.i.d. per-step noise: at 0.2 on
+# every action entry 69% of flat-ground episodes fell, at 0.05 none did
+# (experiments/exploration_noise.py), and a CPU run has too few steps to
+# learn balance from falls first: with 0.2 the trained policy fell on every
+# evaluation episode; with 0.05 it learns to steer (README: Results).
+CPU_NOISE_STD = 0.05
 CPU_MAX_BEARING = math.pi / 3
 CPU_FALL_PENALTY = 100.0
 CPU_SUCCESS_BONUS = 100.0
@@ -127,7 +132,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
     steps = 16 * 16 * 480
     ckpt = 20
-    eval_envs = 8
+    eval_envs = 32  # per-episode tcr std ~0.35: with 8 episodes the mean is +-0.12
   else:
     env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait")
     ppo_cfg = ppo.PPOConfig(num_envs=4096, unroll_length=20, num_minibatches=8,
