@@ -32,8 +32,9 @@ def _release_compiled_code():
   """Drop every compiled executable when a test module ends.
 
   Each XLA:CPU executable holds its own memory mappings (about 3 for a tiny
-  function, thousands for a training loop). A full suite in one process compiles hundreds of MJX
-  functions and crossed Linux's default ``vm.max_map_count`` of 65,530:
+  function, thousands for a training loop). A full suite in one process
+  compiles hundreds of MJX functions and crossed Linux's default
+  ``vm.max_map_count`` of 65,530:
   the next compile aborted the whole process (``Fatal Python error:
   Aborted`` in ``backend_compile_and_load``, benchmarks/test_bench_env.py,
   CI 2026-12-14; the same test passes alone). ``jax.clear_caches`` frees

@@ -76,7 +76,10 @@ def main(argv=None):
   p.add_argument("--preset", default="cpu", help="training preset whose environment is used")
   p.add_argument("--out", default=None, help="also write the rows as JSON here")
   args = p.parse_args(argv)
-  stds = [float(s) for s in args.stds.split(",") if s.strip()]
+  try:
+    stds = [float(s) for s in args.stds.split(",") if s.strip()]
+  except ValueError:
+    stds = [float("nan")]
   bad = [s for s in stds if not s >= 0]
   if bad or not stds:
     raise ValueError(f"stds={args.stds!r} is invalid: accepted are non-negative numbers")

@@ -89,7 +89,7 @@ class TrainConfig:
 # every action entry 69% of flat-ground episodes fell, at 0.05 none did
 # (experiments/exploration_noise.py), and a CPU run has too few steps to
 # learn balance from falls first: with 0.2 the trained policy fell on every
-# evaluation episode; with 0.05 it learns to steer (README: Results).
+# evaluation episode, with 0.05 on 1 of 32 (README: Results so far).
 CPU_NOISE_STD = 0.05
 CPU_MAX_BEARING = math.pi / 3
 CPU_FALL_PENALTY = 100.0
@@ -132,7 +132,9 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
     steps = 16 * 16 * 480
     ckpt = 20
-    eval_envs = 32  # per-episode tcr std ~0.35: with 8 episodes the mean is +-0.12
+    # per-episode tcr std 0.32 (experiments/results/cpu_default_2026-12-14/
+    # eval.json): 8 episodes would leave the mean uncertain by ~0.11
+    eval_envs = 32
   else:
     env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait")
     ppo_cfg = ppo.PPOConfig(num_envs=4096, unroll_length=20, num_minibatches=8,

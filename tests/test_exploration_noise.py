@@ -31,6 +31,7 @@ def test_noise_policy_is_tanh_of_zero_mean_gaussian_per_entry():
 
 
 @pytest.mark.parametrize("argv,field", [(["--stds", "0.1,-0.2"], "stds"), (["--stds", ""], "stds"),
+                                        (["--stds", "0.1,abc"], "stds"),
                                         (["--envs", "0"], "envs")])
 def test_bad_flags_raise_before_any_environment(argv, field):
   with pytest.raises(ValueError, match=field):
