@@ -12,7 +12,9 @@ loop (``mjx_loco.ppo``). Presets:
                  122,880 env steps; shaped reward (fall penalty and success
                  bonus) and exploration noise 0.05 (CPU_* constants below).
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
-                 16 x 32 LiDAR, 4096 envs; the paper's reward (progress).
+                 16 x 32 LiDAR, 4096 envs; the shaped reward, exploration
+                 noise 0.1 (GPU_NOISE_STD). ``--reward paper``: the paper's
+                 reward (progress alone) on either preset.
 
 Variants (the paper's ablations; any preset): full, reactive (no PMTG),
 blind (no LiDAR input), sequential (one family at a time), single_family
@@ -91,9 +93,28 @@ class TrainConfig:
 # learn balance from falls first: with 0.2 the trained policy fell on every
 # evaluation episode, with 0.05 on 1 of 32 (README: Results so far).
 CPU_NOISE_STD = 0.05
+# The GPU preset's noise: twice the CPU's (0.1 toppled 19% of flat open-loop
+# episodes in the same study): 4096 envs give the data to learn from those,
+# and the terrain mix needs more exploration than flat ground.
+GPU_NOISE_STD = 0.1
 CPU_MAX_BEARING = math.pi / 3
 CPU_FALL_PENALTY = 100.0
 CPU_SUCCESS_BONUS = 100.0
+REWARDS = ("shaped", "paper")
+
+
+def reward_config(name: str) -> nav_env.RewardConfig:
+  """``shaped`` (both presets' default): the paper's progress reward plus a
+  fall penalty and a success bonus, each worth 1 m of progress (the progress
+  reward sums to 100 per metre at 100 Hz). With discount 0.99 at 100 Hz the
+  horizon is ~1 s, so the paper's reward alone barely tells a fall or a
+  success (both end the progress stream) from walking on. ``paper``: the
+  progress reward alone (the paper's section III-A)."""
+  if name == "paper":
+    return nav_env.RewardConfig()
+  if name == "shaped":
+    return nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
+  raise ValueError(f"reward={name!r} is invalid: accepted values are {REWARDS}")
 
 
 def cpu_env_config() -> nav_env.EnvConfig:
@@ -102,26 +123,25 @@ def cpu_env_config() -> nav_env.EnvConfig:
   # direction): a minutes-long CPU run can learn to steer and stop, not to
   # turn around.
   terr = dataclasses.replace(base.terrain, weights={"flat": 1.0}, max_bearing=CPU_MAX_BEARING)
-  # Shaping (off in the paper preset): with discount 0.99 at 100 Hz the
-  # horizon is ~1 s, so the paper's reward alone barely tells a fall or a
-  # success (both end the progress stream) from walking on; a fall penalty
-  # and a success bonus, each worth 1 m of progress (the progress reward
-  # sums to 100 per metre at 100 Hz), say it.
-  reward = nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
+  # Shaped reward (off in the env's paper preset; reward_config says why).
   return dataclasses.replace(base, terrain=terr, curriculum=nav_env.CurriculumConfig(),
                              privileged_obs=False, action_offset="open_loop_gait",
-                             pool_size=16, pool_refresh=2, reward=reward)
+                             pool_size=16, pool_refresh=2, reward=reward_config("shaped"))
 
 
 def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
-                **ppo_overrides) -> TrainConfig:
-  """The run for a preset and variant; raises ValueError on impossible settings."""
+                reward: Optional[str] = None, **ppo_overrides) -> TrainConfig:
+  """The run for a preset and variant; raises ValueError on impossible settings.
+
+  ``reward``: None (the preset's, ``shaped``) or one of REWARDS."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
                 checkpoint_every=checkpoint_every)
+  if reward is not None:  # absent from older recipes: they rebuild unchanged
+    recipe["reward"] = reward
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -136,13 +156,17 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     # eval.json): 8 episodes would leave the mean uncertain by ~0.11
     eval_envs = 32
   else:
-    env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait")
+    env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait",
+                                  reward=reward_config("shaped"))
     ppo_cfg = ppo.PPOConfig(num_envs=4096, unroll_length=20, num_minibatches=8,
                             num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
     steps = 50_000_000
     ckpt = 50
     eval_envs = 84  # x 12 families: >= 1000 evaluation episodes
-  net_cfg = networks.NetworkConfig(init_noise_std=CPU_NOISE_STD if preset == "cpu" else 0.5)
+  if reward is not None:
+    env_cfg = dataclasses.replace(env_cfg, reward=reward_config(reward))
+  net_cfg = networks.NetworkConfig(
+      init_noise_std=CPU_NOISE_STD if preset == "cpu" else GPU_NOISE_STD)
   if families:
     unknown = [f for f in families if f not in terrain.FAMILIES]
     if unknown:
@@ -483,6 +507,9 @@ def main(argv=None):
   p.add_argument("--variant", default="full", choices=VARIANTS,
                  help="ablation: full, reactive (no PMTG), blind (no LiDAR), sequential, "
                       "single_family (needs --families NAME), curriculum")
+  p.add_argument("--reward", default=None, choices=REWARDS,
+                 help="shaped (default): the paper's progress reward plus a fall penalty and a "
+                      "success bonus worth 1 m each; paper: progress alone")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -506,6 +533,9 @@ def main(argv=None):
                  help="call jax.distributed.initialize() first (multi-host; reads the cluster "
                       "from the environment, e.g. JAX_COORDINATOR_ADDRESS / process ids)")
   args = p.parse_args(argv)
+  if os.environ.get("MJX_LOCO_JAX_CACHE"):  # opt-in persistent compilation cache
+    jax.config.update("jax_compilation_cache_dir", os.environ["MJX_LOCO_JAX_CACHE"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
   if args.distributed:
     jax.distributed.initialize()
   overrides = {k: v for k, v in (("unroll_length", args.unroll_length),
@@ -514,7 +544,7 @@ def main(argv=None):
                                  ("learning_rate", args.learning_rate)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
-                    args.checkpoint_every, **overrides)
+                    args.checkpoint_every, args.reward, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)
