@@ -12,7 +12,10 @@ terrain) with the default 16 x 32 pattern on the default 301 x 301 grid:
 * a naive 200-sample march (uniform samples over max_range on MuJoCo's
   triangulation, first sample under the surface, linear interpolation) for
   comparison, with its error against the exact cast;
-* the amortised cost per policy step with the default refresh interval.
+* the amortised cost per policy step with the default refresh interval;
+* a tuning sweep (``TUNING``): the batched cast at other block levels,
+  window lengths and buffer schedules (the result is the same to float
+  rounding, ~1e-5 m; only the time changes), to choose the defaults.
 
 Compile times are reported separately and excluded from the timings. The
 lead's ``gpu_suite.py`` dumps ``report`` to JSON and divides by its physics
@@ -124,6 +127,20 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
   return jnp.where(hit, t0 + frac * (t1 - t0), jnp.inf)
 
 
+# (block_level, window, schedule): shorter windows resolve fewer rays per
+# round (on these terrains, continued past round 1: 3% at 32 columns, 10% at
+# 16, 27% at 8 with 8-cell blocks; 2%, 5%, 12% with 4-cell blocks: a CPU
+# measurement of 64 envs), so their buffers are sized for that.
+TUNING = (
+    (3, 32, ((0.06, 2), (0.01, None))),
+    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None))),
+    (3, 8, ((0.33, 1), (0.14, 1), (0.06, 1), (0.02, None))),
+    (2, 32, ((0.03, 1), (0.005, None))),
+    (2, 16, ((0.07, 1), (0.015, None))),
+    (2, 8, ((0.16, 1), (0.05, 1), (0.015, None))),
+)
+
+
 def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
   """(compile seconds, median run seconds, output)."""
   t0 = time.perf_counter()
@@ -224,6 +241,28 @@ def run(report: dict, quick: bool) -> None:
 
   _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
   report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
+
+  # Tuning sweep: the batched cast (pyramids of each level built outside).
+  rows = []
+  for block_level, window, schedule in (TUNING[:2] if quick else TUNING):
+    pyr = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h, block_level)))(hfield)
+
+    def cast(data, p, o, d, bl=block_level, w=window, sc=schedule):
+      return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, p,
+                                                   block_level=bl, window=w, schedule=sc)
+    c_s, t_s, (dist, rounds) = _time(cast, hfield, pyr, origins, dirs, repeats=repeats)
+    dist, rounds = np.asarray(dist), np.asarray(rounds)
+    ref = np.asarray(lidar.raycast_heightfield_batch(hfield, grid, origins, dirs, cfg.max_range,
+                                                     pyramids))
+    agree = np.isfinite(dist) == np.isfinite(ref)
+    both = np.isfinite(dist) & np.isfinite(ref)
+    rows.append(dict(block_level=block_level, window=window, schedule=str(schedule),
+                     scan_s=t_s, compile_s=c_s, rays_per_s=num_envs * cfg.num_rays / t_s,
+                     continued_fraction=float((rounds > 1).mean()),
+                     rounds_max=int(rounds.max()), hitmiss_agree_with_default=float(agree.mean()),
+                     max_abs_diff_m=float(np.abs(dist[both] - ref[both]).max()) if both.any() else 0.0))
+    print(json.dumps(dict(kind="lidar_tuning", **rows[-1])), flush=True)
+  report["tuning"] = rows
 
 
 def main():
