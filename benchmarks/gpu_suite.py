@@ -50,9 +50,12 @@ def _terrains(key, grid, n):
   return jax.jit(jax.vmap(one))(jax.random.split(key, n))
 
 
-def physics_throughput(grid, physics, num_envs, policy_steps, label):
-  """Steps ``num_envs`` robots for ``policy_steps`` policy steps, twice (compile, run)."""
-  mx = robot.put_model(robot.build_model(grid, physics))
+def physics_throughput(grid, physics, num_envs, policy_steps, label, fuse_static=True):
+  """Steps ``num_envs`` robots for ``policy_steps`` policy steps, twice (compile, run).
+
+  ``fuse_static=False``: the toe bodies kept apart from the calves (the model
+  before ``robot.build_spec`` fused them), to measure what the fusion buys."""
+  mx = robot.put_model(robot.build_model(grid, physics, fuse_static=fuse_static))
   heights = _terrains(jax.random.PRNGKey(0), grid, num_envs)
   hdata = encode(grid, heights)
   qpos = jnp.tile(robot.standing_qpos(z=robot.NOMINAL_HEIGHT + 0.06), (num_envs, 1))
@@ -91,6 +94,7 @@ def physics_throughput(grid, physics, num_envs, policy_steps, label):
   return dict(label=label, num_envs=num_envs, physics_dt=physics.physics_dt,
               action_repeat=physics.action_repeat, iterations=physics.iterations,
               ls_iterations=physics.ls_iterations, shin_collision=physics.shin_collision,
+              fuse_static=fuse_static,
               grid=f"{grid.nrow}x{grid.ncol}@{grid.cell}", policy_steps=policy_steps,
               env_steps_per_s=round(env_sps), physics_steps_per_s=round(phys_sps),
               sim_seconds_per_s=round(phys_sps * physics.physics_dt, 1),
@@ -111,7 +115,8 @@ def run_physics(report, quick, sizes, labels=None):
       rows.append(physics_throughput(grid, physics, n, steps, label))
       print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   mid = sizes[len(sizes) // 2]
-  extra = [("paper+shin_collision", robot.physics_preset("paper", shin_collision=True)),
+  extra = [("paper+unfused_toes", robot.physics_preset("paper")),
+           ("paper+shin_collision", robot.physics_preset("paper", shin_collision=True)),
            # Playground Go1 rough terrain (go1_mjx_feetonly.xml): sim 0.004 s,
            # ctrl 0.02 s, Newton with 1 iteration and 5 line-search
            # iterations, pyramidal cones, Euler without eulerdamp, 4 foot
@@ -121,7 +126,8 @@ def run_physics(report, quick, sizes, labels=None):
   for label, physics in extra:
     if labels is not None and label not in labels:
       continue
-    rows.append(physics_throughput(grid, physics, mid, steps, label))
+    rows.append(physics_throughput(grid, physics, mid, steps, label,
+                                   fuse_static=label != "paper+unfused_toes"))
     print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   report["physics"] = rows
 
@@ -199,7 +205,8 @@ def main(argv=None):
   p.add_argument("--peer-ppo-steps", type=int, default=20_000_000,
                  help="env steps of the peer PPO run")
   p.add_argument("--physics", default=None,
-                 help="physics rows to run (paper,fast,paper+shin_collision,matched_playground_dt); default all")
+                 help="physics rows to run (paper,fast,paper+unfused_toes,paper+shin_collision,"
+                      "matched_playground_dt); default all")
   p.add_argument("--out", default=None, help="write the JSON report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (

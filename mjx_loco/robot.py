@@ -43,6 +43,7 @@ JOINTS_PER_LEG = ("abduction", "hip", "knee")
 JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
 NUM_JOINTS = 12
 FOOT_GEOMS = tuple(f"{leg}_foot" for leg in LEGS)
+FOOT_SITES = tuple(f"{leg}_foot_site" for leg in LEGS)  # at the toe sphere centres
 SHIN_GEOMS = tuple(f"{leg}_shin" for leg in LEGS)
 
 _deg = math.pi / 180.0
@@ -137,13 +138,24 @@ def physics_preset(name: str, **overrides) -> PhysicsConfig:
 
 
 def build_spec(grid: GridConfig, physics: PhysicsConfig = PhysicsConfig(),
-               variant: str = "train", num_obstacles: int = 8) -> mujoco.MjSpec:
-  """The robot plus a heightfield of ``grid``; ``variant='eval'`` adds obstacles."""
+               variant: str = "train", num_obstacles: int = 8,
+               fuse_static: bool = True) -> mujoco.MjSpec:
+  """The robot plus a heightfield of ``grid``; ``variant='eval'`` adds obstacles.
+
+  ``fuse_static``: compile the jointless toe bodies into their calves
+  (MuJoCo's ``fusestatic``; mocap obstacles are never fused). The rigid
+  bodies are the same (mass and inertia are combined exactly), but the
+  model has 4 bodies fewer and its kinematic tree one level less, which
+  MJX walks level by level in every physics step. ``False`` only to
+  measure the difference (benchmarks); everything else uses the fused model
+  (``body_ids``).
+  """
   if variant not in ("train", "eval"):
     raise ValueError(f"variant={variant!r} is invalid: accepted values are 'train', 'eval'")
   if not (isinstance(num_obstacles, int) and 0 <= num_obstacles <= 64):
     raise ValueError(f"num_obstacles={num_obstacles!r} is invalid: accepted range is [0, 64]")
   spec = mujoco.MjSpec.from_file(MODEL_PATH)
+  spec.compiler.fusestatic = bool(fuse_static)
   spec.option.timestep = physics.physics_dt
   spec.option.iterations = physics.iterations
   spec.option.ls_iterations = physics.ls_iterations
@@ -205,10 +217,10 @@ def build_spec(grid: GridConfig, physics: PhysicsConfig = PhysicsConfig(),
 
 def build_model(grid: GridConfig, physics: PhysicsConfig = PhysicsConfig(),
                 variant: str = "train", num_obstacles: int = 8,
-                heights: Optional[np.ndarray] = None) -> mujoco.MjModel:
+                heights: Optional[np.ndarray] = None, fuse_static: bool = True) -> mujoco.MjModel:
   """Compiled MuJoCo model; the heightfield is flat unless ``heights`` given."""
   from mjx_loco.heightfield import encode
-  model = build_spec(grid, physics, variant, num_obstacles).compile()
+  model = build_spec(grid, physics, variant, num_obstacles, fuse_static).compile()
   h = grid.flat() if heights is None else jnp.asarray(heights, jnp.float32)
   model.hfield_data[:] = np.asarray(encode(grid, h))
   return model
@@ -317,14 +329,29 @@ def body_frame_points(data: mjx.Data, body_id: int, points: np.ndarray) -> jax.A
 
 
 @functools.lru_cache(maxsize=None)
+def _fused_robot() -> mujoco.MjModel:
+  return build_spec(GridConfig(size_x=1.0, size_y=1.0)).compile()
+
+
+@functools.lru_cache(maxsize=None)
 def body_ids(model_key: int = 0) -> dict:
-  """Body ids by name, from the robot file (the same in every variant)."""
-  model = mujoco.MjModel.from_xml_path(MODEL_PATH)
+  """Body ids by name in the compiled (fused) model, the same in every variant:
+  the obstacles of the eval variant come after the robot's bodies. The toes
+  are fused into the calves (``build_spec``): their centres are the sites
+  ``FOOT_SITES`` (``foot_site_ids``)."""
+  model = _fused_robot()
   ids = {"trunk": mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")}
   for leg in LEGS:
-    for part in ("hip", "thigh", "calf", "toe"):
+    for part in ("hip", "thigh", "calf"):
       ids[f"{leg}_{part}"] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_{part}")
   return ids
+
+
+@functools.lru_cache(maxsize=None)
+def foot_site_ids() -> tuple:
+  """Site ids of the toe centres, order FR, FL, RR, RL (the same in every variant)."""
+  model = _fused_robot()
+  return tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in FOOT_SITES)
 
 
 def trunk_ground_clearance(grid: GridConfig, heights: jax.Array, data: mjx.Data) -> jax.Array:
@@ -353,5 +380,4 @@ def shin_ground_clearance(grid: GridConfig, heights: jax.Array, data: mjx.Data) 
 
 def foot_positions(data: mjx.Data) -> jax.Array:
   """World positions of the four toe centres, (4, 3), order FR, FL, RR, RL."""
-  ids = body_ids()
-  return jnp.stack([data.xpos[ids[f"{leg}_toe"]] for leg in LEGS])
+  return data.site_xpos[jnp.asarray(foot_site_ids())]

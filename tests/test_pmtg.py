@@ -178,7 +178,7 @@ def test_leg_space_mapping_matches_mujoco_kinematics():
     data.qpos[:] = np.asarray(robot.standing_qpos(z=1.0, pose=joints[k]))
     mujoco.mj_kinematics(model, data)
     for leg_i, leg in enumerate(robot.LEGS):
-      rel = data.xpos[ids[f"{leg}_toe"]] - data.xpos[ids[f"{leg}_thigh"]]
+      rel = data.site_xpos[robot.foot_site_ids()[leg_i]] - data.xpos[ids[f"{leg}_thigh"]]
       assert rel[0] == pytest.approx(fk_x[k, leg_i], abs=1e-5)
       assert rel[2] == pytest.approx(fk_z[k, leg_i], abs=1e-5)
       length = 2 * pmtg.LINK_LENGTH * math.cos(math.pi / 4 - extend[k, leg_i] / 2)

@@ -220,8 +220,8 @@ def test_heightfield_encoding_ramp_nonsquare(paper):
   pc = _active_toe_contacts_c(model, data)
   assert len(pc) >= 4
   np.testing.assert_allclose(pc[:, 2], analytic(pc), atol=3e-3)
-  toe_c = np.array([data.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{l}_toe")]
-                    for l in robot.LEGS])
+  toe_c = np.array([data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n)]
+                    for n in robot.FOOT_SITES])
   # toe heights agree with MJX's, each on the ramp under its own toe (where the
   # toes land differs by a centimetre of landing slip between the engines)
   clearance_c = (toe_c[:, 2] - analytic(toe_c)) * n[2]

@@ -641,8 +641,7 @@ def test_robot_rests_with_toes_on_the_surface_mjx_and_c(name, seed, settle_mjx):
   mujoco.mj_forward(model, data)
   for _ in range(100):
     robot.physics_step_c(model, data, robot.STANDING_POSE, physics)
-  ids = robot.body_ids()
-  feet_c = np.stack([data.xpos[ids[f"{leg}_toe"]] for leg in robot.LEGS])
+  feet_c = data.site_xpos[list(robot.foot_site_ids())]
   gaps_c = _toe_gaps(h, feet_c, toe_radius)
   assert np.all(np.abs(gaps_c) < 5e-3), (name, gaps_c)
   foot_geoms = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.FOOT_GEOMS}
