@@ -6,11 +6,12 @@ architecture (``mjx_loco.networks``) and Brax's PPO pieces in our own outer
 loop (``mjx_loco.ppo``). Presets:
 
   cpu (default)  about 10 minutes on 2 CPU cores, compilation and the two
-                 evaluations included (experiments/results/cpu_default_2026-12-14):
+                 evaluations included (experiments/results/cpu_default_2026-12-14b):
                  flat tasks on a 6 x 6 m grid with targets within +-60 deg
                  of the start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
                  122,880 env steps; shaped reward (fall penalty and success
-                 bonus) and exploration noise 0.05 (CPU_* constants below).
+                 bonus), exploration noise 0.05 and learning rate 1e-4
+                 (CPU_* constants below).
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
                  16 x 32 LiDAR, 4096 envs; the shaped reward, exploration
                  noise 0.1 (GPU_NOISE_STD). ``--reward paper``: the paper's
@@ -98,15 +99,22 @@ CPU_NOISE_STD = 0.05
 # and the terrain mix needs more exploration than flat ground.
 GPU_NOISE_STD = 0.1
 CPU_MAX_BEARING = math.pi / 3
-CPU_FALL_PENALTY = 100.0
+# Shaping: a fall costs 3 m of progress, a success earns 1 m. With the fall
+# at 1 m (100) the CPU preset's policies traded balance for progress (12 of
+# 32 evaluation episodes fell at learning rate 1e-4); at 3 m one did, and
+# tcr rose further (README: Results so far).
+CPU_FALL_PENALTY = 300.0
 CPU_SUCCESS_BONUS = 100.0
+# Adam's learning rate on CPU: 3e-4 left the seed-0 run at tcr 0.435 and
+# 1e-3 made most episodes fall; 1e-4 is the measured best of the three.
+CPU_LEARNING_RATE = 1e-4
 REWARDS = ("shaped", "paper")
 
 
 def reward_config(name: str) -> nav_env.RewardConfig:
   """``shaped`` (both presets' default): the paper's progress reward plus a
-  fall penalty and a success bonus, each worth 1 m of progress (the progress
-  reward sums to 100 per metre at 100 Hz). With discount 0.99 at 100 Hz the
+  fall penalty worth 3 m of progress and a success bonus worth 1 m (the
+  progress reward sums to 100 per metre at 100 Hz). With discount 0.99 at 100 Hz the
   horizon is ~1 s, so the paper's reward alone barely tells a fall or a
   success (both end the progress stream) from walking on. ``paper``: the
   progress reward alone (the paper's section III-A)."""
@@ -149,7 +157,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   if preset == "cpu":
     env_cfg = cpu_env_config()
     ppo_cfg = ppo.PPOConfig(num_envs=16, unroll_length=16, num_minibatches=4,
-                            num_updates_per_batch=4, learning_rate=3e-4, entropy_cost=1e-3)
+                            num_updates_per_batch=4, learning_rate=CPU_LEARNING_RATE,
+                            entropy_cost=1e-3)
     steps = 16 * 16 * 480
     ckpt = 20
     # per-episode tcr std 0.32 (experiments/results/cpu_default_2026-12-14/
@@ -508,8 +517,8 @@ def main(argv=None):
                  help="ablation: full, reactive (no PMTG), blind (no LiDAR), sequential, "
                       "single_family (needs --families NAME), curriculum")
   p.add_argument("--reward", default=None, choices=REWARDS,
-                 help="shaped (default): the paper's progress reward plus a fall penalty and a "
-                      "success bonus worth 1 m each; paper: progress alone")
+                 help="shaped (default): the paper's progress reward plus a fall penalty worth "
+                      "3 m of progress and a success bonus worth 1 m; paper: progress alone")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")

@@ -138,19 +138,31 @@ def test_cli_help_documents_every_flag(capsys):
     train.main(["--help"])
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
-               "--resume", "--distributed", "--minutes"):
+               "--resume", "--distributed", "--minutes", "--reward"):
     assert flag in text
 
 
 def test_config_rebuilds_from_its_recipe():
   from mjx_loco import checkpoint
   cfg = train.make_config("cpu", "single_family", num_envs=8, seed=3, families=("flat",),
-                          checkpoint_every=5, learning_rate=1e-4)
+                          checkpoint_every=5, learning_rate=2e-4, reward="paper")
   recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]  # as a checkpoint's meta holds it
   again = train.make_config(**{k: v for k, v in recipe})
   assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
       cfg.to_json())
-  assert again.ppo.learning_rate == 1e-4 and again.checkpoint_every == 5
+  assert again.ppo.learning_rate == 2e-4 and again.checkpoint_every == 5
+  assert again.env.reward == cfg.env.reward == train.reward_config("paper")
+
+
+def test_reward_choice():
+  """The shaped reward is each preset's default; ``paper`` is progress alone."""
+  for preset in train.PRESETS:
+    shaped = train.make_config(preset).env.reward
+    assert shaped.fall == train.CPU_FALL_PENALTY and shaped.success == train.CPU_SUCCESS_BONUS
+    paper = train.make_config(preset, reward="paper").env.reward
+    assert (paper.progress, paper.fall, paper.success) == (1.0, 0.0, 0.0)
+  with pytest.raises(ValueError, match="reward='sparse' is invalid"):
+    train.make_config("cpu", reward="sparse")
 
 
 def test_hand_made_config_needs_cfg_to_load(full_run):
