@@ -161,8 +161,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                             entropy_cost=1e-3)
     steps = 16 * 16 * 480
     ckpt = 20
-    # per-episode tcr std 0.32 (experiments/results/cpu_default_2026-12-14/
-    # eval.json): 8 episodes would leave the mean uncertain by ~0.11
+    # per-episode tcr std 0.22-0.35 (experiments/results/cpu_default_2026-12-14b/
+    # eval.json): 8 episodes would leave the mean uncertain by 0.08-0.12
     eval_envs = 32
   else:
     env_cfg = dataclasses.replace(nav_env.env_preset("paper"), action_offset="open_loop_gait",

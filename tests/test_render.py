@@ -18,7 +18,7 @@ import pytest
 from mjx_loco import render
 
 RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                       "experiments", "results", "cpu_default_2026-12-14")
+                       "experiments", "results", "cpu_default_2026-12-14b")
 W, H, FPS, SECONDS = 64, 48, 10, 0.3
 N_FRAMES = int(math.floor(SECONDS * FPS + 1e-6)) + 1   # t = 0 and the end both shown
 
