@@ -322,7 +322,7 @@ def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
 
 def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,
           evaluate: bool = True, stop_after: Optional[int] = None,
-          max_minutes: Optional[float] = None) -> dict:
+          max_minutes: Optional[float] = None, evaluate_start: bool = True) -> dict:
   """Run (or continue) training; returns a summary dict.
 
   ``stop_after`` ends the process-side loop after that many iterations of
@@ -360,7 +360,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     start_it = int(meta["iteration"])
 
   summary = {"config": cfg.to_json(), "out_dir": out_dir}
-  if evaluate and start_it == 0 and cfg.eval_envs_per_family:
+  if evaluate and evaluate_start and start_it == 0 and cfg.eval_envs_per_family:
     summary["eval_start"] = evaluate_policy(run, run.trainer.policy_params(state), cfg.seed + 1,
                                             cfg.eval_envs_per_family)
 
@@ -537,6 +537,9 @@ def main(argv=None):
                       "as if complete (checkpoint, policy export, curve, evaluation); "
                       "--resume continues to --steps later")
   p.add_argument("--no-eval", action="store_true", help="skip the evaluations before and after")
+  p.add_argument("--no-eval-start", action="store_true",
+                 help="skip only the evaluation before training (the untrained policy); the "
+                      "final one still compares the policy with the open-loop TG")
   p.add_argument("--no-progress", action="store_true", help="no progress bar")
   p.add_argument("--distributed", action="store_true",
                  help="call jax.distributed.initialize() first (multi-host; reads the cluster "
@@ -558,7 +561,8 @@ def main(argv=None):
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)
   summary = train(cfg, args.out, args.resume, progress=not args.no_progress,
-                  evaluate=not args.no_eval, max_minutes=args.minutes)
+                  evaluate=not args.no_eval, max_minutes=args.minutes,
+                  evaluate_start=not args.no_eval_start)
   for key in ("eval_start", "eval_end"):
     if key in summary:
       print(key, json.dumps(summary[key], default=_json_default)[:2000])

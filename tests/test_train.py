@@ -138,7 +138,7 @@ def test_cli_help_documents_every_flag(capsys):
     train.main(["--help"])
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
-               "--resume", "--distributed", "--minutes", "--reward"):
+               "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start"):
     assert flag in text
 
 
@@ -187,3 +187,12 @@ def test_time_budget_ends_the_run_early_and_resume_finishes_it(full_run, tmp_pat
   assert resumed["iterations"] == 4 and "stopped_early" not in resumed
   for a, b in zip(_params(full), _params(resumed)):
     np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_no_eval_start_skips_only_the_first_evaluation(tmp_path, monkeypatch, full_run):
+  calls = []
+  monkeypatch.setattr(train, "evaluate_policy", lambda *a, **k: calls.append(a) or {})
+  train.train(CFG, str(tmp_path / "a"), progress=False, evaluate_start=False, stop_after=1)
+  assert calls == []
+  train.train(CFG, str(tmp_path / "b"), progress=False, stop_after=1)
+  assert len(calls) == 1   # before training; stopped after 1 iteration: no final one
