@@ -20,11 +20,9 @@ import pytest  # noqa: E402
 
 # Opt-in only: CI starts cold, so a persistent cache gains little there, and
 # in-process sharing (module fixtures, train.cached_run) does the work.
-_CACHE = os.environ.get("MJX_LOCO_JAX_CACHE")
-if _CACHE:
-  jax.config.update("jax_compilation_cache_dir", _CACHE)
-  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-  jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+from mjx_loco import jax_cache  # noqa: E402
+
+jax_cache.enable_from_env()
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -127,10 +127,10 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
   return jnp.where(hit, t0 + frac * (t1 - t0), jnp.inf)
 
 
-# (block_level, window, schedule): shorter windows resolve fewer rays per
-# round (on these terrains, continued past round 1: 3% at 32 columns, 10% at
-# 16, 27% at 8 with 8-cell blocks; 2%, 5%, 12% with 4-cell blocks: a CPU
-# measurement of 64 envs), so their buffers are sized for that.
+# (block_level, window, schedule): shorter windows and larger blocks leave
+# more rays unresolved after a round (each row reports its
+# continued_fraction), so their buffers are sized with headroom over that;
+# a buffer too small costs time (the full-batch fallback loop), never accuracy.
 TUNING = (
     (3, 32, ((0.06, 2), (0.01, None))),
     (3, 16, ((0.14, 1), (0.04, 1), (0.01, None))),
@@ -244,6 +244,8 @@ def run(report: dict, quick: bool) -> None:
 
   # Tuning sweep: the batched cast (pyramids of each level built outside).
   rows = []
+  ref = np.asarray(jax.jit(lambda data, pyr, o, d: lidar.raycast_heightfield_batch(
+      data, grid, o, d, cfg.max_range, pyr))(hfield, pyramids, origins, dirs))
   for block_level, window, schedule in (TUNING[:2] if quick else TUNING):
     pyr = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h, block_level)))(hfield)
 
@@ -252,8 +254,6 @@ def run(report: dict, quick: bool) -> None:
                                                    block_level=bl, window=w, schedule=sc)
     c_s, t_s, (dist, rounds) = _time(cast, hfield, pyr, origins, dirs, repeats=repeats)
     dist, rounds = np.asarray(dist), np.asarray(rounds)
-    ref = np.asarray(lidar.raycast_heightfield_batch(hfield, grid, origins, dirs, cfg.max_range,
-                                                     pyramids))
     agree = np.isfinite(dist) == np.isfinite(ref)
     both = np.isfinite(dist) & np.isfinite(ref)
     rows.append(dict(block_level=block_level, window=window, schedule=str(schedule),

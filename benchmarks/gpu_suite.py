@@ -115,24 +115,24 @@ def run_physics(report, quick, sizes, labels=None):
       rows.append(physics_throughput(grid, physics, n, steps, label))
       print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   mid = sizes[len(sizes) // 2]
-  extra = [("paper+unfused_toes", robot.physics_preset("paper")),
-           ("paper+shin_collision", robot.physics_preset("paper", shin_collision=True)),
+  # (label, physics, toes fused into the calves)
+  extra = [("paper+unfused_toes", robot.physics_preset("paper"), False),
+           ("paper+shin_collision", robot.physics_preset("paper", shin_collision=True), True),
            # Playground Go1 rough terrain (go1_mjx_feetonly.xml): sim 0.004 s,
            # ctrl 0.02 s, Newton with 1 iteration and 5 line-search
            # iterations, pyramidal cones, Euler without eulerdamp, 4 foot
            # spheres against the heightfield: the same contact set as ours.
            ("matched_playground_dt", robot.physics_preset(
-               "paper", physics_dt=0.004, action_repeat=5, iterations=1, ls_iterations=5))]
-  for label, physics in extra:
+               "paper", physics_dt=0.004, action_repeat=5, iterations=1, ls_iterations=5), True)]
+  for label, physics, fused in extra:
     if labels is not None and label not in labels:
       continue
-    rows.append(physics_throughput(grid, physics, mid, steps, label,
-                                   fuse_static=label != "paper+unfused_toes"))
+    rows.append(physics_throughput(grid, physics, mid, steps, label, fuse_static=fused))
     print(json.dumps(dict(kind="physics", **rows[-1])), flush=True)
   report["physics"] = rows
 
 
-def run_optional(report, quick, module, key):
+def run_optional(report, quick, module, key, **kwargs):
   try:
     mod = importlib.import_module(module)
   except ImportError as e:
@@ -141,7 +141,7 @@ def run_optional(report, quick, module, key):
   t0 = time.perf_counter()
   sub = {}
   try:
-    mod.run(sub, quick)
+    mod.run(sub, quick, **kwargs)
   except Exception as e:  # one broken section must not lose the others' figures
     sub["error"] = repr(e)[-2000:]
   sub["section_wall_s"] = round(time.perf_counter() - t0, 1)
@@ -232,7 +232,9 @@ def main(argv=None):
     run_optional(report, args.quick, "gpu_lidar", "lidar")
     save()
   if "env" in sections:
-    run_optional(report, args.quick, "gpu_env", "env")
+    # the env section sweeps --sizes when given (its own default otherwise)
+    run_optional(report, args.quick, "gpu_env", "env",
+                 sizes=sizes if args.sizes else None)
     save()
   if "train" in sections:
     run_optional(report, args.quick, "gpu_train", "train")

@@ -11,7 +11,7 @@ loop (``mjx_loco.ppo``). Presets:
                  of the start heading, 500 Hz physics, 16 x 8 LiDAR, 16 envs,
                  122,880 env steps; shaped reward (fall penalty and success
                  bonus), exploration noise 0.05 and learning rate 1e-4
-                 (CPU_* constants below).
+                 (CPU_* and SHAPED_* constants below).
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
                  16 x 32 LiDAR, 4096 envs; the shaped reward, exploration
                  noise 0.1 (GPU_NOISE_STD). ``--reward paper``: the paper's
@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_loco import checkpoint, compat, networks, ppo, terrain
+from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, terrain
 from mjx_loco import env as nav_env
 
 PRESETS = ("cpu", "gpu")
@@ -103,8 +103,8 @@ CPU_MAX_BEARING = math.pi / 3
 # at 1 m (100) the CPU preset's policies traded balance for progress (12 of
 # 32 evaluation episodes fell at learning rate 1e-4); at 3 m one did, and
 # tcr rose further (README: Results so far).
-CPU_FALL_PENALTY = 300.0
-CPU_SUCCESS_BONUS = 100.0
+SHAPED_FALL_PENALTY = 300.0
+SHAPED_SUCCESS_BONUS = 100.0
 # Adam's learning rate on CPU: 3e-4 left the seed-0 run at tcr 0.435 and
 # 1e-3 made most episodes fall; 1e-4 is the measured best of the three.
 CPU_LEARNING_RATE = 1e-4
@@ -121,7 +121,7 @@ def reward_config(name: str) -> nav_env.RewardConfig:
   if name == "paper":
     return nav_env.RewardConfig()
   if name == "shaped":
-    return nav_env.RewardConfig(fall=CPU_FALL_PENALTY, success=CPU_SUCCESS_BONUS)
+    return nav_env.RewardConfig(fall=SHAPED_FALL_PENALTY, success=SHAPED_SUCCESS_BONUS)
   raise ValueError(f"reward={name!r} is invalid: accepted values are {REWARDS}")
 
 
@@ -545,9 +545,7 @@ def main(argv=None):
                  help="call jax.distributed.initialize() first (multi-host; reads the cluster "
                       "from the environment, e.g. JAX_COORDINATOR_ADDRESS / process ids)")
   args = p.parse_args(argv)
-  if os.environ.get("MJX_LOCO_JAX_CACHE"):  # opt-in persistent compilation cache
-    jax.config.update("jax_compilation_cache_dir", os.environ["MJX_LOCO_JAX_CACHE"])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+  jax_cache.enable_from_env()  # opt-in: MJX_LOCO_JAX_CACHE=DIR
   if args.distributed:
     jax.distributed.initialize()
   overrides = {k: v for k, v in (("unroll_length", args.unroll_length),

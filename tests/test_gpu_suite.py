@@ -20,3 +20,15 @@ def test_gpu_suite_quick_physics(tmp_path):
   for r in rows:
     assert r["finite"] and r["physics_steps_per_s"] > 0 and r["num_envs"] == 2
   assert json.loads(out.read_text())["physics"] == rows
+
+
+def test_sizes_reach_the_env_section(monkeypatch):
+  """``--sizes`` is passed to the env section; without it the section keeps its own default."""
+  import types
+  seen = []
+  fake = types.ModuleType("gpu_env")
+  fake.run = lambda report, quick, sizes=None: seen.append(sizes)
+  monkeypatch.setitem(sys.modules, "gpu_env", fake)
+  gpu_suite.main(["--quick", "--sections", "env", "--sizes", "3,5"])
+  gpu_suite.main(["--quick", "--sections", "env"])
+  assert seen == [[3, 5], None]

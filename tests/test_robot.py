@@ -123,6 +123,34 @@ def test_model_compiles_with_laikago_numbers():
   assert ev.nmocap == 3 and model.nmocap == 0
 
 
+def test_toe_fusion_keeps_the_rigid_bodies():
+  """Fused (the default) and unfused models: 4 bodies fewer, the same toe
+  centres, centre of mass and joint-space mass matrix at a random pose, and
+  the body ids the env uses name the same bodies."""
+  fused = robot.build_model(GRID)
+  apart = robot.build_model(GRID, fuse_static=False)
+  assert apart.nbody - fused.nbody == 4
+  assert all(mujoco.mj_name2id(fused, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_toe") == -1
+             for leg in robot.LEGS)
+  for name, i in robot.body_ids().items():
+    assert fused.body(i).name == name
+  pose = robot.STANDING_POSE + np.random.default_rng(0).uniform(-0.3, 0.3, 12)
+  qpos = np.asarray(robot.standing_qpos(z=0.8, yaw=0.4, pose=jnp.asarray(pose, jnp.float32)))
+  out = []
+  for m in (fused, apart):
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(m, d)
+    mass = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, mass)
+    out.append((d.site_xpos[list(robot.foot_site_ids())].copy(), d.subtree_com[1].copy(), mass))
+  (toes_f, com_f, mass_f), (toes_a, com_a, mass_a) = out
+  np.testing.assert_allclose(toes_f, toes_a, atol=1e-9)
+  np.testing.assert_allclose(com_f, com_a, atol=1e-9)
+  np.testing.assert_allclose(mass_f, mass_a, rtol=1e-9, atol=1e-12)
+  assert np.abs(mass_f).max() > 1.0   # not two empty matrices
+
+
 def _check_standing(qpos, label):
   settle = qpos.shape[0] - 500  # the last 5 s
   window = qpos[settle:]

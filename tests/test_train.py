@@ -158,7 +158,7 @@ def test_reward_choice():
   """The shaped reward is each preset's default; ``paper`` is progress alone."""
   for preset in train.PRESETS:
     shaped = train.make_config(preset).env.reward
-    assert shaped.fall == train.CPU_FALL_PENALTY and shaped.success == train.CPU_SUCCESS_BONUS
+    assert shaped.fall == train.SHAPED_FALL_PENALTY and shaped.success == train.SHAPED_SUCCESS_BONUS
     paper = train.make_config(preset, reward="paper").env.reward
     assert (paper.progress, paper.fall, paper.success) == (1.0, 0.0, 0.0)
   with pytest.raises(ValueError, match="reward='sparse' is invalid"):
