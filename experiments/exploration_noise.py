@@ -76,13 +76,13 @@ def main(argv=None):
   p.add_argument("--preset", default="cpu", help="training preset whose environment is used")
   p.add_argument("--out", default=None, help="also write the rows as JSON here")
   args = p.parse_args(argv)
+  error = ValueError(f"stds={args.stds!r} is invalid: accepted are non-negative numbers")
   try:
     stds = [float(s) for s in args.stds.split(",") if s.strip()]
   except ValueError:
-    stds = [float("nan")]
-  bad = [s for s in stds if not s >= 0]
-  if bad or not stds:
-    raise ValueError(f"stds={args.stds!r} is invalid: accepted are non-negative numbers")
+    raise error from None
+  if not stds or any(not s >= 0 for s in stds):
+    raise error
   if args.envs < 1:
     raise ValueError(f"envs={args.envs!r} is invalid: accepted range is [1, inf)")
   rows = measure(stds, args.envs, args.seed, args.preset)

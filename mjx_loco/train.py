@@ -90,9 +90,10 @@ class TrainConfig:
 # Exploration noise of the CPU preset (the Gaussian's initial std before
 # tanh). The open-loop trot is fragile under i.i.d. per-step noise: at 0.2 on
 # every action entry 69% of flat-ground episodes fell, at 0.05 none did
-# (experiments/exploration_noise.py), and a CPU run has too few steps to
-# learn balance from falls first: with 0.2 the trained policy fell on every
-# evaluation episode, with 0.05 on 1 of 32 (README: Results so far).
+# (experiments/exploration_noise.py at 1143a95, toes not fused), and a CPU
+# run has too few steps to learn balance from falls first: with 0.2 the
+# trained policy fell on every evaluation episode, with 0.05 on 1 of 32
+# (README: Results so far).
 CPU_NOISE_STD = 0.05
 # The GPU preset's noise: twice the CPU's (0.1 toppled 19% of flat open-loop
 # episodes in the same study): 4096 envs give the data to learn from those,
