@@ -87,8 +87,10 @@ def main(argv=None):
     raise ValueError(f"envs={args.envs!r} is invalid: accepted range is [1, inf)")
   rows = measure(stds, args.envs, args.seed, args.preset)
   if args.out:
+    from experiments import tables
     with open(args.out, "w") as f:
-      json.dump({"rows": rows, "command": " ".join(sys.argv)}, f, indent=1)
+      json.dump({"rows": rows, "command": " ".join(sys.argv),
+                 "revision": tables.git_revision()}, f, indent=1)
   return 0
 
 

@@ -334,7 +334,7 @@ def _fused_robot() -> mujoco.MjModel:
 
 
 @functools.lru_cache(maxsize=None)
-def body_ids(model_key: int = 0) -> dict:
+def body_ids() -> dict:
   """Body ids by name in the compiled (fused) model, the same in every variant:
   the obstacles of the eval variant come after the robot's bodies. The toes
   are fused into the calves (``build_spec``): their centres are the sites
