@@ -14,7 +14,8 @@ terrain) with the default 16 x 32 pattern on the default 301 x 301 grid:
   comparison, with its error against the exact cast;
 * the amortised cost per policy step with the default refresh interval;
 * a tuning sweep (``TUNING``): the batched cast at other block levels,
-  window lengths and buffer schedules (the result is the same to float
+  window lengths and buffer schedules, with and without a column-major copy
+  of the terrains (the result is the same to float
   rounding, ~1e-5 m; only the time changes), to choose the defaults.
 
 Compile times are reported separately and excluded from the timings. The
@@ -131,13 +132,19 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
 # more rays unresolved after a round (each row reports its
 # continued_fraction), so their buffers are sized with headroom over that;
 # a buffer too small costs time (the full-batch fallback loop), never accuracy.
+# (block level, window columns, buffer schedule, column-major copy). The copy
+# (``lidar.transpose_terrains``, built outside the timing like the pyramid)
+# lets rays that run along the rows read contiguous memory in the window.
 TUNING = (
-    (3, 32, ((0.06, 2), (0.01, None))),
-    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None))),
-    (3, 8, ((0.33, 1), (0.14, 1), (0.06, 1), (0.02, None))),
-    (2, 32, ((0.03, 1), (0.005, None))),
-    (2, 16, ((0.07, 1), (0.015, None))),
-    (2, 8, ((0.16, 1), (0.05, 1), (0.015, None))),
+    (3, 32, ((0.06, 2), (0.01, None)), False),
+    (3, 32, ((0.06, 2), (0.01, None)), True),
+    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None)), False),
+    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None)), True),
+    (3, 8, ((0.33, 1), (0.14, 1), (0.06, 1), (0.02, None)), False),
+    (2, 32, ((0.03, 1), (0.005, None)), False),
+    (2, 16, ((0.07, 1), (0.015, None)), False),
+    (2, 16, ((0.07, 1), (0.015, None)), True),
+    (2, 8, ((0.16, 1), (0.05, 1), (0.015, None)), False),
 )
 
 
@@ -246,17 +253,21 @@ def run(report: dict, quick: bool) -> None:
   rows = []
   ref = np.asarray(jax.jit(lambda data, pyr, o, d: lidar.raycast_heightfield_batch(
       data, grid, o, d, cfg.max_range, pyr))(hfield, pyramids, origins, dirs))
-  for block_level, window, schedule in (TUNING[:2] if quick else TUNING):
+  hfield_t = jax.jit(lambda h: lidar.transpose_terrains(grid, h))(hfield)
+  for block_level, window, schedule, column_major in (TUNING[:2] if quick else TUNING):
     pyr = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h, block_level)))(hfield)
 
-    def cast(data, p, o, d, bl=block_level, w=window, sc=schedule):
+    def cast(data, data_t, p, o, d, bl=block_level, w=window, sc=schedule):
       return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, p,
-                                                   block_level=bl, window=w, schedule=sc)
-    c_s, t_s, (dist, rounds) = _time(cast, hfield, pyr, origins, dirs, repeats=repeats)
+                                                   block_level=bl, window=w, schedule=sc,
+                                                   terrains_t=data_t)
+    c_s, t_s, (dist, rounds) = _time(cast, hfield, hfield_t if column_major else None, pyr,
+                                     origins, dirs, repeats=repeats)
     dist, rounds = np.asarray(dist), np.asarray(rounds)
     agree = np.isfinite(dist) == np.isfinite(ref)
     both = np.isfinite(dist) & np.isfinite(ref)
     rows.append(dict(block_level=block_level, window=window, schedule=str(schedule),
+                     column_major_copy=column_major,
                      scan_s=t_s, compile_s=c_s, rays_per_s=num_envs * cfg.num_rays / t_s,
                      continued_fraction=float((rounds > 1).mean()),
                      rounds_max=int(rounds.max()), hitmiss_agree_with_default=float(agree.mean()),

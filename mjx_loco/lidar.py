@@ -262,6 +262,10 @@ class _Heights(NamedTuple):
   flat: jax.Array     # (nrow * ncol,)
   scale: float        # metres per stored unit (1 for heights, z_range for data)
   offset: float       # metres at stored value 0 (0 for heights, z_min for data)
+  # Optional column-major copy (same values, ``transpose_terrains``): rays
+  # whose ground track runs along the rows read it, so the window's loads
+  # along their major axis are contiguous in memory, as for the others.
+  flat_t: Optional[jax.Array] = None
 
 
 def _as_heights(grid: GridConfig, terrain: jax.Array) -> _Heights:
@@ -275,10 +279,26 @@ def _as_heights(grid: GridConfig, terrain: jax.Array) -> _Heights:
                    f"{grid.shape} (heights in m) or {(grid.nrow * grid.ncol,)} (hfield data)")
 
 
-def _height(grid: GridConfig, hf: _Heights, index: jax.Array) -> jax.Array:
+def _metres(grid: GridConfig, hf: _Heights, stored: jax.Array) -> jax.Array:
   # Clipped like MuJoCo sees it: encode() clips the data to [0, 1].
-  h = hf.offset + hf.scale * hf.flat[index]
-  return jnp.clip(h, grid.z_min, grid.z_max)
+  return jnp.clip(hf.offset + hf.scale * stored, grid.z_min, grid.z_max)
+
+
+def _height(grid: GridConfig, hf: _Heights, index: jax.Array) -> jax.Array:
+  return _metres(grid, hf, hf.flat[index])
+
+
+def transpose_terrains(grid: GridConfig, terrains: jax.Array) -> jax.Array:
+  """Column-major copies of a batch of terrains, ``(E, nrow * ncol)``.
+
+  ``terrains`` as ``raycast_heightfield_batch`` takes them (heights ``(E,
+  nrow, ncol)`` or hfield data ``(E, nrow * ncol)``); entry ``c * nrow + r``
+  of row e is vertex (r, c) of terrain e. Pass it as ``terrains_t``: the
+  result is unchanged (bitwise), only the memory access pattern differs.
+  """
+  terrains = jnp.asarray(terrains, jnp.float32)
+  return terrains.reshape(terrains.shape[0], *grid.shape).transpose(0, 2, 1).reshape(
+      terrains.shape[0], -1)
 
 
 # Coarse blocks of the candidate search: 2**BLOCK_LEVEL cells a side (8 x 8
@@ -605,10 +625,15 @@ def _window(grid: GridConfig, hf: _Heights, num_columns: int, ray: _Ray, t_from)
 
   def vertex(x, y):   # height at major offset x, minor offset y from (ja, rb0)
     a, b = ja + x, rb0 + y
-    col = jnp.where(ray.major_u, a, b)
-    row = jnp.where(ray.major_u, b, a)
-    return _height(grid, hf, ray.h_base + jnp.clip(row, 0, nrow - 1) * ncol
-                   + jnp.clip(col, 0, ncol - 1))
+    col = jnp.clip(jnp.where(ray.major_u, a, b), 0, ncol - 1)
+    row = jnp.clip(jnp.where(ray.major_u, b, a), 0, nrow - 1)
+    if hf.flat_t is None:
+      return _height(grid, hf, ray.h_base + row * ncol + col)
+    # Both copies are gathered (jnp.where evaluates both sides); the unused
+    # one at a single address per ray, which costs one load per warp.
+    row_major = hf.flat[jnp.where(ray.major_u, ray.h_base + row * ncol + col, ray.h_base)]
+    col_major = hf.flat_t[jnp.where(ray.major_u, ray.h_base, ray.h_base + col * nrow + row)]
+    return _metres(grid, hf, jnp.where(ray.major_u, row_major, col_major))
 
   v = {(x, y): vertex(x, y) for x in (0, 1) for y in (0, 1, 2)}
   best = jnp.full(ja.shape, jnp.inf, jnp.float32)
@@ -770,8 +795,13 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                                     directions: jax.Array, max_range: float = 10.0,
                                     pyramids: Optional[HeightPyramid] = None,
                                     block_level: int = BLOCK_LEVEL, window: int = WINDOW_COLUMNS,
-                                    schedule=BATCH_SCHEDULE):
-  """``raycast_heightfield_batch`` plus the number of search rounds per ray."""
+                                    schedule=BATCH_SCHEDULE,
+                                    terrains_t: Optional[jax.Array] = None):
+  """``raycast_heightfield_batch`` plus the number of search rounds per ray.
+
+  ``terrains_t``: optional ``transpose_terrains(grid, terrains)`` (same
+  results, bitwise; the window reads rows-major rays from it).
+  """
   _check_float("max_range", max_range, 0.0, 1e4, lo_open=True)
   _check_int("window", window, 2, 4096)
   _check_schedule(schedule)
@@ -781,7 +811,14 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
     pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
   per_env = jax.vmap(lambda t: _as_heights(grid, t).flat)(terrains)
   scale_offset = _as_heights(grid, terrains[0])
-  hf = _Heights(per_env.reshape(-1), scale_offset.scale, scale_offset.offset)
+  flat_t = None
+  if terrains_t is not None:
+    flat_t = jnp.asarray(terrains_t, jnp.float32)
+    if flat_t.shape != per_env.shape:
+      raise ValueError(f"terrains_t shape {flat_t.shape} is invalid: accepted shape is "
+                       f"{per_env.shape} (transpose_terrains of the terrains)")
+    flat_t = flat_t.reshape(-1)
+  hf = _Heights(per_env.reshape(-1), scale_offset.scale, scale_offset.offset, flat_t)
   origins = jnp.asarray(origins, jnp.float32)
   directions = jnp.broadcast_to(jnp.asarray(directions, jnp.float32), origins.shape)
   if origins.ndim < 2 or origins.shape[0] != num_envs:

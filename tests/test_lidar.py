@@ -353,6 +353,31 @@ def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, ba
   assert not compare(out, ref, tol=1e-5).any()
 
 
+def test_column_major_copy_changes_nothing(agreement_data, batch_cast):
+  """``terrains_t`` (the layout for rows-major rays) gives the same distances
+  and round counts, bitwise, on every terrain; a wrong shape is refused."""
+  sub = slice(0, 1024)
+  hfield = agreement_data["hfield"]
+  fn = jax.jit(lambda t, tt, o, d: lidar.raycast_heightfield_batch_stats(
+      t, SMALL, o, d, FAR, terrains_t=tt))
+  dist, rounds = fn(hfield, lidar.transpose_terrains(SMALL, hfield),
+                    agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub])
+  ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
+  # Some rays of each major axis are in the comparison.
+  d = agreement_data["dirs"][:, sub]
+  assert (np.abs(d[..., 0]) >= np.abs(d[..., 1])).any() and (np.abs(d[..., 0]) < np.abs(d[..., 1])).any()
+  np.testing.assert_array_equal(np.asarray(dist), ref_d)
+  np.testing.assert_array_equal(np.asarray(rounds), ref_r)
+  # Vertex (r, c) of terrain e is entry c * nrow + r of its copy.
+  t = np.asarray(lidar.transpose_terrains(SMALL, hfield))
+  r, c = 3, 5
+  assert t[1, c * SMALL.nrow + r] == np.asarray(hfield)[1, r * SMALL.ncol + c]
+  with pytest.raises(ValueError, match="terrains_t"):
+    lidar.raycast_heightfield_batch_stats(hfield, SMALL, agreement_data["origins"][:, :4],
+                                          agreement_data["dirs"][:, :4], FAR,
+                                          terrains_t=hfield[:, :-1])
+
+
 def test_max_range_and_direction_scaling():
   """Hits beyond max_range are misses; t scales like mj_ray's for long vectors."""
   heights = np.zeros(SMALL.shape, np.float32)
