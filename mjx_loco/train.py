@@ -15,7 +15,9 @@ loop (``mjx_loco.ppo``). Presets:
   gpu            the paper's task mix on the 12 x 12 m grid, 1 kHz physics,
                  16 x 32 LiDAR, 4096 envs; the shaped reward, exploration
                  noise 0.1 (GPU_NOISE_STD). ``--reward paper``: the paper's
-                 reward (progress alone) on either preset.
+                 reward (progress alone) on either preset. ``--physics fast``:
+                 train at 500 Hz physics (5 steps per 100 Hz action) and
+                 evaluate at the paper's 1 kHz.
 
 Variants (the paper's ablations; any preset): full, reactive (no PMTG),
 blind (no LiDAR input), sequential (one family at a time), single_family
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -45,7 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, terrain
+from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, robot, terrain
 from mjx_loco import env as nav_env
 
 PRESETS = ("cpu", "gpu")
@@ -67,6 +70,10 @@ class TrainConfig:
   # make_config's arguments ((name, value) pairs), so a checkpoint rebuilds
   # its config with one call (load_policy); None for hand-made configs.
   recipe: Optional[tuple] = None
+  # Physics preset of the evaluation env (robot.PRESETS); None: the training
+  # env's. Trained at ``fast`` physics, a policy is still judged at the
+  # paper's 1 kHz.
+  eval_physics: Optional[str] = None
 
   def __post_init__(self):
     if not (isinstance(self.num_timesteps, int) and self.num_timesteps >= self.ppo.steps_per_iteration):
@@ -78,13 +85,25 @@ class TrainConfig:
     if not (isinstance(self.eval_envs_per_family, int) and self.eval_envs_per_family >= 0):
       raise ValueError(f"eval_envs_per_family={self.eval_envs_per_family!r} is invalid: "
                        "accepted range is [0, inf)")
+    if self.eval_physics is not None and self.eval_physics not in robot.PRESETS:
+      raise ValueError(f"eval_physics={self.eval_physics!r} is invalid: accepted values are "
+                       f"None, {robot.PRESETS}")
 
   @property
   def num_iterations(self) -> int:
     return -(-self.num_timesteps // self.ppo.steps_per_iteration)
 
   def to_json(self) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(self), default=str))
+    out = json.loads(json.dumps(dataclasses.asdict(self), default=str))
+    # Fields added later are left out at their default, so the checkpoints
+    # written before them keep their fingerprint (and still load).
+    for name in _LATER_FIELDS:
+      if out.get(name) is None:
+        out.pop(name, None)
+    return out
+
+
+_LATER_FIELDS = ("eval_physics",)
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -141,16 +160,24 @@ def cpu_env_config() -> nav_env.EnvConfig:
 def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
-                reward: Optional[str] = None, **ppo_overrides) -> TrainConfig:
+                reward: Optional[str] = None, physics: Optional[str] = None,
+                **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
-  ``reward``: None (the preset's, ``shaped``) or one of REWARDS."""
+  ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
+  ``physics``: None (the preset's: ``fast`` on cpu, ``paper`` on gpu) or
+  one of ``robot.PRESETS`` for training; given, the evaluation runs at the
+  ``paper`` physics (1 kHz) whatever the training physics."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
                 checkpoint_every=checkpoint_every)
   if reward is not None:  # absent from older recipes: they rebuild unchanged
     recipe["reward"] = reward
+  if physics is not None:
+    recipe["physics"] = physics
+    if physics not in robot.PRESETS:
+      raise ValueError(f"physics={physics!r} is invalid: accepted values are {robot.PRESETS}")
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -175,6 +202,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     eval_envs = 84  # x 12 families: >= 1000 evaluation episodes
   if reward is not None:
     env_cfg = dataclasses.replace(env_cfg, reward=reward_config(reward))
+  if physics is not None:
+    env_cfg = dataclasses.replace(env_cfg, physics=robot.physics_preset(physics))
   net_cfg = networks.NetworkConfig(
       init_noise_std=CPU_NOISE_STD if preset == "cpu" else GPU_NOISE_STD)
   if families:
@@ -206,7 +235,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                      num_timesteps=num_timesteps or steps, seed=seed,
                      checkpoint_every=ckpt if checkpoint_every is None else checkpoint_every,
                      eval_envs_per_family=eval_envs,
-                     recipe=tuple(sorted(recipe.items())))
+                     recipe=tuple(sorted(recipe.items())),
+                     eval_physics=None if physics is None else "paper")
 
 
 # ----------------------------------------------------------------------------
@@ -236,6 +266,17 @@ class Run:
     from mjx_loco import rollout
     # one policy object per run: the rollout API caches its compilations by it
     self.policy = rollout.brax_policy(self.trainer.make_policy)
+
+  @functools.cached_property
+  def eval_env(self) -> nav_env.NavEnv:
+    """The env evaluations run in: the training env, or the same tasks at
+    ``cfg.eval_physics`` (same observation and action: one policy fits both)."""
+    if self.cfg.eval_physics is None:
+      return self.env
+    physics = robot.physics_preset(self.cfg.eval_physics)
+    if physics == self.cfg.env.physics:
+      return self.env
+    return nav_env.NavEnv(dataclasses.replace(self.cfg.env, physics=physics))
 
 
 _RUNS: dict = {}
@@ -313,10 +354,11 @@ def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
   the trained policy and, beside it, the open-loop TG baseline on the same tasks."""
   from mjx_loco import rollout
   key = jax.random.PRNGKey(seed)
-  policy = rollout.evaluate(run.env, run.policy, params, key, envs_per_family=envs_per_family,
+  env = run.eval_env
+  policy = rollout.evaluate(env, run.policy, params, key, envs_per_family=envs_per_family,
                             deterministic=True, verbose=False)
-  base_policy, base_params = rollout.open_loop_policy(run.env)
-  baseline = rollout.evaluate(run.env, base_policy, base_params, key,
+  base_policy, base_params = rollout.open_loop_policy(env)
+  baseline = rollout.evaluate(env, base_policy, base_params, key,
                               envs_per_family=envs_per_family, verbose=False)
   return {"policy": policy.table, "open_loop_tg": baseline.table}
 
@@ -520,6 +562,10 @@ def main(argv=None):
   p.add_argument("--reward", default=None, choices=REWARDS,
                  help="shaped (default): the paper's progress reward plus a fall penalty worth "
                       "3 m of progress and a success bonus worth 1 m; paper: progress alone")
+  p.add_argument("--physics", default=None, choices=robot.PRESETS,
+                 help="training physics: paper (1 kHz x 10) or fast (500 Hz x 5; same 100 Hz "
+                      "policy); default: the preset's (cpu: fast, gpu: paper). Given, the "
+                      "evaluations run at the paper's 1 kHz")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -555,7 +601,7 @@ def main(argv=None):
                                  ("learning_rate", args.learning_rate)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
-                    args.checkpoint_every, args.reward, **overrides)
+                    args.checkpoint_every, args.reward, args.physics, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

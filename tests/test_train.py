@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_loco import rollout, train
+from mjx_loco import robot, rollout, train
 
 STEPS_PER_IT = 4 * 8
 
@@ -138,7 +138,8 @@ def test_cli_help_documents_every_flag(capsys):
     train.main(["--help"])
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
-               "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start"):
+               "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
+               "--physics"):
     assert flag in text
 
 
@@ -163,6 +164,34 @@ def test_reward_choice():
     assert (paper.progress, paper.fall, paper.success) == (1.0, 0.0, 0.0)
   with pytest.raises(ValueError, match="reward='sparse' is invalid"):
     train.make_config("cpu", reward="sparse")
+
+
+def test_physics_choice_trains_fast_and_evaluates_at_1khz():
+  """``physics``: the training physics; given, evaluation runs at the paper's
+  1 kHz in an env of the same tasks, observation and action."""
+  from mjx_loco import checkpoint
+  assert train.make_config("cpu").env.physics.physics_dt == 0.002       # the preset's own
+  assert train.make_config("gpu").env.physics.physics_dt == 0.001
+  assert "eval_physics" not in train.make_config("cpu").to_json()       # old fingerprints hold
+  gpu_fast = train.make_config("gpu", physics="fast")
+  assert (gpu_fast.env.physics.physics_dt, gpu_fast.env.physics.action_repeat) == (0.002, 5)
+  assert gpu_fast.eval_physics == "paper"
+  again = train.make_config(**dict(json.loads(json.dumps(gpu_fast.to_json()))["recipe"]))
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      gpu_fast.to_json())
+  run = train.Run(train.make_config("cpu", physics="fast", num_envs=4, unroll_length=8,
+                                    num_minibatches=2))
+  ev = run.eval_env
+  assert ev is not run.env and ev.config.physics == robot.physics_preset("paper")
+  assert run.env.config.physics == robot.physics_preset("fast")
+  assert ev.observation_size == run.env.observation_size and ev.action_size == run.env.action_size
+  assert ev.config.terrain == run.env.config.terrain
+  plain = train.Run(dataclasses.replace(run.cfg, eval_physics=None), like=run)
+  assert plain.eval_env is plain.env
+  with pytest.raises(ValueError, match="physics='slow' is invalid"):
+    train.make_config("cpu", physics="slow")
+  with pytest.raises(ValueError, match="eval_physics"):
+    dataclasses.replace(CFG, eval_physics="slow")
 
 
 def test_hand_made_config_needs_cfg_to_load(full_run):
