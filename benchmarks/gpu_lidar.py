@@ -128,23 +128,25 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
   return jnp.where(hit, t0 + frac * (t1 - t0), jnp.inf)
 
 
-# (block_level, window, schedule): shorter windows and larger blocks leave
-# more rays unresolved after a round (each row reports its
-# continued_fraction), so their buffers are sized with headroom over that;
-# a buffer too small costs time (the full-batch fallback loop), never accuracy.
-# (block level, window columns, buffer schedule, column-major copy). The copy
-# (``lidar.transpose_terrains``, built outside the timing like the pyramid)
-# lets rays that run along the rows read contiguous memory in the window.
+# (block level, window columns, buffer schedule, column-major copy, round-1
+# buffer share). Shorter windows and larger blocks leave more rays
+# unresolved after a round (each row reports its continued_fraction), so
+# their buffers are sized with headroom over that; a buffer too small costs
+# time (the full-batch fallback loop), never accuracy. The copy (``lidar.transpose_terrains``, built outside the
+# timing like the pyramid) lets rays that run along the rows read contiguous
+# memory in the window; the share is ``first_share`` (None: round 1 runs the
+# window for every ray, as before 2026-12-14's compaction).
+_S32 = ((0.06, 2), (0.01, None))
+_S16 = ((0.14, 1), (0.04, 1), (0.01, None))
 TUNING = (
-    (3, 32, ((0.06, 2), (0.01, None)), False),
-    (3, 32, ((0.06, 2), (0.01, None)), True),
-    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None)), False),
-    (3, 16, ((0.14, 1), (0.04, 1), (0.01, None)), True),
-    (3, 8, ((0.33, 1), (0.14, 1), (0.06, 1), (0.02, None)), False),
-    (2, 32, ((0.03, 1), (0.005, None)), False),
-    (2, 16, ((0.07, 1), (0.015, None)), False),
-    (2, 16, ((0.07, 1), (0.015, None)), True),
-    (2, 8, ((0.16, 1), (0.05, 1), (0.015, None)), False),
+    (3, 32, _S32, False, None),
+    (3, 32, _S32, False, 0.7),
+    (3, 32, _S32, True, 0.7),
+    (3, 32, _S32, False, 0.6),
+    (3, 16, _S16, False, 0.7),
+    (3, 16, _S16, True, 0.7),
+    (2, 16, ((0.07, 1), (0.015, None)), False, 0.7),
+    (2, 16, ((0.07, 1), (0.015, None)), True, 0.7),
 )
 
 
@@ -175,7 +177,8 @@ def run(report: dict, quick: bool) -> None:
                 num_envs=num_envs, grid=list(grid.shape), cell=grid.cell, quick=quick,
                 pattern=[cfg.channels, cfg.azimuths], max_range=cfg.max_range,
                 block_level=lidar.BLOCK_LEVEL, window_columns=lidar.WINDOW_COLUMNS,
-                batch_schedule=str(lidar.BATCH_SCHEDULE), refresh_interval=cfg.refresh_interval)
+                batch_schedule=str(lidar.BATCH_SCHEDULE), first_share=lidar.BATCH_FIRST_SHARE,
+                refresh_interval=cfg.refresh_interval)
 
   build = jax.vmap(lambda h: lidar.build_pyramid(grid, h))
   c_s, t_s, pyramids = _time(build, hfield, repeats=repeats)
@@ -254,20 +257,20 @@ def run(report: dict, quick: bool) -> None:
   ref = np.asarray(jax.jit(lambda data, pyr, o, d: lidar.raycast_heightfield_batch(
       data, grid, o, d, cfg.max_range, pyr))(hfield, pyramids, origins, dirs))
   hfield_t = jax.jit(lambda h: lidar.transpose_terrains(grid, h))(hfield)
-  for block_level, window, schedule, column_major in (TUNING[:2] if quick else TUNING):
+  for block_level, window, schedule, column_major, share in (TUNING[:3] if quick else TUNING):
     pyr = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h, block_level)))(hfield)
 
-    def cast(data, data_t, p, o, d, bl=block_level, w=window, sc=schedule):
+    def cast(data, data_t, p, o, d, bl=block_level, w=window, sc=schedule, fs=share):
       return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, p,
                                                    block_level=bl, window=w, schedule=sc,
-                                                   terrains_t=data_t)
+                                                   terrains_t=data_t, first_share=fs)
     c_s, t_s, (dist, rounds) = _time(cast, hfield, hfield_t if column_major else None, pyr,
                                      origins, dirs, repeats=repeats)
     dist, rounds = np.asarray(dist), np.asarray(rounds)
     agree = np.isfinite(dist) == np.isfinite(ref)
     both = np.isfinite(dist) & np.isfinite(ref)
     rows.append(dict(block_level=block_level, window=window, schedule=str(schedule),
-                     column_major_copy=column_major,
+                     column_major_copy=column_major, first_share=share,
                      scan_s=t_s, compile_s=c_s, rays_per_s=num_envs * cfg.num_rays / t_s,
                      continued_fraction=float((rounds > 1).mean()),
                      rounds_max=int(rounds.max()), hitmiss_agree_with_default=float(agree.mean()),

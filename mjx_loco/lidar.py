@@ -313,6 +313,13 @@ WINDOW_COLUMNS = 32
 # share varies much more (up to ~40%), hence larger per-environment buffers.
 BATCH_SCHEDULE = ((0.06, 2), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
+# Round 1 of the batched cast runs the exact window only for rays whose
+# candidate search found a block (about 53% of the default pattern's rays on
+# the benchmark terrains; 45-68% per family; the rest miss, point upwards or
+# leave the grid first), compacted into a buffer of this share of the batch;
+# a batch with more candidates than fit takes the uncompacted window (a
+# runtime branch, never a wrong answer). None: every ray runs the window.
+BATCH_FIRST_SHARE = 0.7
 
 
 def _block_shape(grid: GridConfig, block_level: int) -> tuple[int, int]:
@@ -658,14 +665,57 @@ def _window(grid: GridConfig, hf: _Heights, num_columns: int, ray: _Ray, t_from)
 def _round(grid, hf, block_max, block_level, num_block_columns, window, ray: _Ray, t_from):
   """Candidate search then one exact window: (hit or inf, resume at, done)."""
   t_cand = _first_candidate(grid, block_level, num_block_columns, block_max, ray, t_from)
+  return _window_from(grid, hf, window, ray, t_from, t_cand)
+
+
+def _window_from(grid, hf, window, ray: _Ray, t_from, t_cand):
+  """The exact window from a candidate (none: done, no hit)."""
   none = ~(t_cand <= ray.t_stop)
   t_hit, t_end, finished = _window(grid, hf, window, ray, jnp.where(none, t_from, t_cand))
   t_hit = jnp.where(none, jnp.inf, t_hit)
   return t_hit, t_end, none | finished | jnp.isfinite(t_hit)
 
 
+def _first_round(grid, hf, block_max, block_level, num_block_columns, window, rays: _Ray,
+                 first_share):
+  """Round 1 over the whole batch: (hit or inf, resume at, done) per ray.
+
+  With ``first_share`` the candidate search runs over every ray and the
+  window only over those with a candidate, gathered into a buffer of
+  ``first_share`` of the batch; when more than that have one, the window
+  runs over every ray instead (``lax.cond``: only one branch executes).
+  Both give the same per-ray results as ``_round``.
+  """
+  window_from = jax.vmap(lambda ray, t, c: _window_from(grid, hf, window, ray, t, c))
+  if first_share is None:
+    return jax.vmap(lambda ray, t: _round(grid, hf, block_max, block_level, num_block_columns,
+                                          window, ray, t))(rays, rays.t_start)
+  num_rays = rays.t_start.shape[0]
+  t_cand = jax.vmap(lambda ray, t: _first_candidate(
+      grid, block_level, num_block_columns, block_max, ray, t))(rays, rays.t_start)
+  want = (rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)
+  count = jnp.sum(want)
+  capacity = max(1, min(num_rays, int(math.ceil(first_share * num_rays))))
+
+  def compacted(_):
+    (index,) = jnp.nonzero(want, size=capacity, fill_value=0)
+    used = jnp.arange(capacity) < count
+    sub = jax.tree_util.tree_map(lambda x: x[index], rays)
+    h, t_e, fin = window_from(sub, sub.t_start, t_cand[index])
+    target = jnp.where(used, index, num_rays)   # out of range: dropped
+    t_hit = jnp.full(num_rays, jnp.inf, jnp.float32).at[target].set(h, mode="drop")
+    t_next = rays.t_start.at[target].set(t_e, mode="drop")
+    done = jnp.ones(num_rays, bool).at[target].set(fin, mode="drop")
+    return t_hit, t_next, done
+
+  def everyone(_):
+    return window_from(rays, rays.t_start, t_cand)
+
+  return jax.lax.cond(count <= capacity, compacted, everyone, None)
+
+
 def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
-               max_range: float, block_level: int, window: int, schedule):
+               max_range: float, block_level: int, window: int, schedule, first_share=None):
   """Every ray of a flat batch (from any terrains): (distances, rounds per ray).
 
   Round 1 runs over the whole batch. The rays it leaves unresolved (a
@@ -682,7 +732,8 @@ def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
   one_round = jax.vmap(lambda ray, t: _round(grid, hf, block_max, block_level, num_block_columns,
                                              window, ray, t))
   live = rays.t_start <= rays.t_stop
-  t_hit, t_next, done = one_round(rays, rays.t_start)
+  t_hit, t_next, done = _first_round(grid, hf, block_max, block_level, num_block_columns, window,
+                                     rays, first_share)
   t_hit = jnp.where(live, t_hit, jnp.inf)
   pending = live & ~done
   rounds = live.astype(jnp.int32)
@@ -796,15 +847,20 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                                     pyramids: Optional[HeightPyramid] = None,
                                     block_level: int = BLOCK_LEVEL, window: int = WINDOW_COLUMNS,
                                     schedule=BATCH_SCHEDULE,
-                                    terrains_t: Optional[jax.Array] = None):
+                                    terrains_t: Optional[jax.Array] = None,
+                                    first_share: Optional[float] = BATCH_FIRST_SHARE):
   """``raycast_heightfield_batch`` plus the number of search rounds per ray.
 
   ``terrains_t``: optional ``transpose_terrains(grid, terrains)`` (same
   results, bitwise; the window reads rows-major rays from it).
+  ``first_share``: buffer of round 1's compacted window (``BATCH_FIRST_SHARE``),
+  None for an uncompacted round 1 (same results).
   """
   _check_float("max_range", max_range, 0.0, 1e4, lo_open=True)
   _check_int("window", window, 2, 4096)
   _check_schedule(schedule)
+  if first_share is not None:
+    _check_float("first_share", first_share, 0.0, 1.0, lo_open=True)
   terrains = jnp.asarray(terrains, jnp.float32)
   num_envs = terrains.shape[0]
   if pyramids is None:
@@ -833,7 +889,7 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                                          e * grid.nrow * grid.ncol, e * num_blocks))(
       origins.reshape(-1, 3), unit.reshape(-1, 3), env)
   dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
-                            block_level, window, schedule)
+                            block_level, window, schedule, first_share)
   return dist.reshape(batch) / norm, rounds.reshape(batch)
 
 

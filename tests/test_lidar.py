@@ -338,7 +338,9 @@ def test_per_env_vmap_equals_batch(agreement_data, batch_cast):
                           agreement_data["dirs"][:, sub]))
   batch = np.asarray(batch_cast[0])[:, sub]
   np.testing.assert_array_equal(np.isfinite(per_env), np.isfinite(batch))
-  np.testing.assert_allclose(per_env[np.isfinite(batch)], batch[np.isfinite(batch)], atol=1e-6)
+  # The same arithmetic per ray, compiled into other fusions (the batch's
+  # compacted round 1): float32 rounding alone, a few ulps at these distances.
+  np.testing.assert_allclose(per_env[np.isfinite(batch)], batch[np.isfinite(batch)], atol=1e-5)
 
 
 def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, batch_cast):
@@ -351,6 +353,25 @@ def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, ba
   out = np.asarray(fn(heights, agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]))
   ref = np.asarray(batch_cast[0])[:, sub]
   assert not compare(out, ref, tol=1e-5).any()
+
+
+def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
+  """Round 1's compacted window (the default), its fallback when the buffer
+  is too small (``first_share`` tiny: the uncompacted branch runs) and no
+  compaction at all give the same hits and round counts."""
+  sub = slice(0, 1024)
+  o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
+  ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
+  assert lidar.BATCH_FIRST_SHARE is not None
+  for share in (None, 1e-3):
+    fn = jax.jit(lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
+        t, SMALL, oo, dd, FAR, first_share=fs))
+    dist, rounds = (np.asarray(x) for x in fn(agreement_data["hfield"], o, d))
+    assert not compare(dist, ref_d, tol=1e-5).any(), share
+    np.testing.assert_array_equal(rounds, ref_r)
+  with pytest.raises(ValueError, match="first_share=0.0 is invalid"):
+    lidar.raycast_heightfield_batch_stats(agreement_data["hfield"], SMALL, o[:, :4], d[:, :4],
+                                          FAR, first_share=0.0)
 
 
 def test_column_major_copy_changes_nothing(agreement_data, batch_cast):
