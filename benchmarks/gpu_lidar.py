@@ -164,6 +164,23 @@ def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
   return compile_s, float(np.median(runs)), out
 
 
+def window_fractions(grid: GridConfig, num_envs: int) -> dict:
+  """Share of the default pattern's rays that round 1's window runs for
+  (``lidar.first_window_rays``), overall and per benchmark family: what
+  ``lidar.BATCH_FIRST_SHARE`` must hold. Deterministic (no timing): the
+  same on any backend."""
+  cfg = lidar.DEFAULT
+  heights = benchmark_terrains(grid, jax.random.PRNGKey(0), num_envs)
+  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
+  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+  want = np.asarray(jax.jit(lambda h, o, d: lidar.first_window_rays(h, grid, o, d, cfg.max_range))(
+      hfield, origins, dirs)).reshape(num_envs, -1)
+  names = ("rugged", "stairs", "pillars_holes", "cliff")
+  return dict(num_envs=num_envs, overall=float(want.mean()),
+              per_family={n: float(want[f::4].mean()) for f, n in enumerate(names)},
+              per_env_max=float(want.mean(axis=1).max()), first_share=lidar.BATCH_FIRST_SHARE)
+
+
 def run(report: dict, quick: bool) -> None:
   """Fill ``report`` with LiDAR timings (seconds, rays/s, round counts)."""
   num_envs = 8 if quick else 4096
@@ -252,6 +269,8 @@ def run(report: dict, quick: bool) -> None:
   _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
   report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
 
+  report["round1_window_fraction"] = window_fractions(grid, num_envs)
+
   # Tuning sweep: the batched cast (pyramids of each level built outside).
   rows = []
   ref = np.asarray(jax.jit(lambda data, pyr, o, d: lidar.raycast_heightfield_batch(
@@ -283,9 +302,15 @@ def main():
   parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   parser.add_argument("--quick", action="store_true", help="toy size (CPU smoke run)")
   parser.add_argument("--json", default="", help="also write the report to this JSON file")
+  parser.add_argument("--window-fractions", type=int, default=0, metavar="ENVS",
+                      help="only report round 1's window share for ENVS envs on the default "
+                           "grid (no timing; runs on CPU)")
   args = parser.parse_args()
   report: dict = {}
-  run(report, args.quick)
+  if args.window_fractions:
+    report["round1_window_fraction"] = window_fractions(GridConfig(), args.window_fractions)
+  else:
+    run(report, args.quick)
   text = json.dumps(report, indent=1, sort_keys=True)
   print(text)
   if args.json:

@@ -314,11 +314,13 @@ WINDOW_COLUMNS = 32
 BATCH_SCHEDULE = ((0.06, 2), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 # Round 1 of the batched cast runs the exact window only for rays whose
-# candidate search found a block (about 53% of the default pattern's rays on
-# the benchmark terrains; 45-68% per family; the rest miss, point upwards or
-# leave the grid first), compacted into a buffer of this share of the batch;
-# a batch with more candidates than fit takes the uncompacted window (a
-# runtime branch, never a wrong answer). None: every ray runs the window.
+# candidate search found a block (``first_window_rays``: 53% of the default
+# pattern's rays on 64 benchmark terrains, 45-68% per family, 100% for the
+# worst single env; ``python benchmarks/gpu_lidar.py --window-fractions 64``);
+# the rest point upwards, run out of range or leave the grid first. They are
+# compacted into a buffer of this share of the batch; a batch with more
+# candidates than fit takes the uncompacted window (a runtime branch, never
+# a wrong answer). None: every ray runs the window.
 BATCH_FIRST_SHARE = 0.7
 
 
@@ -891,6 +893,41 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
   dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
                             block_level, window, schedule, first_share)
   return dist.reshape(batch) / norm, rounds.reshape(batch)
+
+
+def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
+                      directions: jax.Array, max_range: float = 10.0,
+                      pyramids: Optional[HeightPyramid] = None,
+                      block_level: int = BLOCK_LEVEL) -> jax.Array:
+  """Which rays round 1's exact window runs for: ``(E, ...)`` bool.
+
+  A ray is in when the candidate search finds a block it could hit; the
+  others (upwards, out of range, leaving the grid first) are misses decided
+  by the block maxima alone. The share of True is what ``BATCH_FIRST_SHARE``
+  must hold. Arguments as ``raycast_heightfield_batch``.
+  """
+  terrains = jnp.asarray(terrains, jnp.float32)
+  num_envs = terrains.shape[0]
+  if pyramids is None:
+    pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
+  scale_offset = _as_heights(grid, terrains[0])
+  hf = _Heights(jax.vmap(lambda t: _as_heights(grid, t).flat)(terrains).reshape(-1),
+                scale_offset.scale, scale_offset.offset)
+  origins = jnp.asarray(origins, jnp.float32)
+  directions = jnp.broadcast_to(jnp.asarray(directions, jnp.float32), origins.shape)
+  batch = origins.shape[:-1]
+  unit, _ = _unit(directions)
+  env = jnp.repeat(jnp.arange(num_envs, dtype=jnp.int32), int(np.prod(batch[1:])))
+  num_blocks = pyramids.block_max.shape[-1]
+  rays = jax.vmap(lambda o, d, e: _setup(grid, hf, o, d, max_range, pyramids.top[e],
+                                         e * grid.nrow * grid.ncol, e * num_blocks))(
+      origins.reshape(-1, 3), unit.reshape(-1, 3), env)
+  reach = min(max(grid.ncol, grid.nrow), int(math.ceil(max_range / grid.cell)) + 2)
+  num_block_columns = -(-reach // (2 ** block_level)) + 2
+  block_max = pyramids.block_max.reshape(-1)
+  t_cand = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
+                                                 ray, ray.t_start))(rays)
+  return ((rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)).reshape(batch)
 
 
 def raycast_heightfield_batch(terrains: jax.Array, grid: GridConfig, origins: jax.Array,

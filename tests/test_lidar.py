@@ -374,6 +374,20 @@ def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
                                           FAR, first_share=0.0)
 
 
+def test_first_window_rays_cover_every_hit(agreement_data, batch_cast):
+  """The rays round 1 skips (no candidate block) are all misses, and there
+  are some: the mask is what the compacted buffer has to hold."""
+  sub = slice(0, 1024)
+  o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
+  fn = jax.jit(lambda t, oo, dd: lidar.first_window_rays(t, SMALL, oo, dd, FAR))
+  want = np.asarray(fn(agreement_data["hfield"], o, d))
+  dist = np.asarray(batch_cast[0])[:, sub]
+  assert want[np.isfinite(dist)].all()
+  # Rays pointing up from above the terrain's top, or away over the edge, are out.
+  up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), d.shape)
+  assert not np.asarray(fn(agreement_data["hfield"], o + np.array([0.0, 0.0, 3.0]), up)).any()
+
+
 def test_column_major_copy_changes_nothing(agreement_data, batch_cast):
   """``terrains_t`` (the layout for rows-major rays) gives the same distances
   and round counts, bitwise, on every terrain; a wrong shape is refused."""
