@@ -23,7 +23,9 @@ walk), with ``eval_physics='paper'`` at the paper's 1 kHz physics
 run's own physics, and with the terrain's training-only fields (family
 weights and schedule: they only decide which tasks training draws) set to
 the preset's, so that every row's policy runs in one compiled evaluation per
-network architecture and PMTG mode. Scene sizes come from
+network architecture and PMTG mode. ``--train-physics fast`` trains every
+run at 500 Hz physics (the same 100 Hz policy; issue 8 allows the faster
+preset for training while evaluation stays at the paper's 1 kHz). Scene sizes come from
 ``render.scene_config_for`` (narrowed offices on small grids). Evaluation
 results are kept in the run directory (``scene_eval/<hash>.json``, keyed by
 the evaluation environment, scene config, episode count, step cap, key and
@@ -149,6 +151,10 @@ class ExperimentConfig:
   per_scene: int = 200
   max_steps: Optional[int] = None
   eval_physics: str = "paper"
+  # Training physics (robot.PRESETS); None: the preset's. ``fast`` trains at
+  # 500 Hz, half the physics steps of the paper's 1 kHz; evaluation keeps
+  # eval_physics.
+  train_physics: Optional[str] = None
   runs_dir: str = "runs/tables/gpu"
   out: str = "experiments/results/table_gpu"
   smoke: bool = False
@@ -184,6 +190,9 @@ class ExperimentConfig:
       raise _err("per_scene", self.per_scene, "range is integers in [1, 100000]")
     if self.eval_physics not in EVAL_PHYSICS:
       raise _err("eval_physics", self.eval_physics, f"values are {EVAL_PHYSICS}")
+    from mjx_loco import robot
+    if self.train_physics is not None and self.train_physics not in robot.PRESETS:
+      raise _err("train_physics", self.train_physics, f"values are None, {robot.PRESETS}")
     for name in ("runs_dir", "out"):
       v = getattr(self, name)
       if not (isinstance(v, str) and v):
@@ -199,9 +208,11 @@ class ExperimentConfig:
 
 
 def run_config(preset: str, row: Row, seed: int, steps: Optional[int] = None,
-               envs: Optional[int] = None, smoke: bool = False):
+               envs: Optional[int] = None, smoke: bool = False,
+               physics: Optional[str] = None):
   """The ``TrainConfig`` of one (row, seed): ``make_config(preset, variant,
-  envs, steps, seed, families)``; smoke: the tiny CPU run (module constants)."""
+  envs, steps, seed, families, physics=)``; smoke: the tiny CPU run (module
+  constants)."""
   from mjx_loco import train
   args = row.make_config_args()
   if smoke:
@@ -209,11 +220,12 @@ def run_config(preset: str, row: Row, seed: int, steps: Optional[int] = None,
                             num_timesteps=steps or (envs or SMOKE_ENVS) * SMOKE_UNROLL *
                             SMOKE_ITERATIONS,
                             seed=seed, families=args["families"], checkpoint_every=2,
-                            unroll_length=SMOKE_UNROLL, num_minibatches=2,
+                            physics=physics, unroll_length=SMOKE_UNROLL, num_minibatches=2,
                             num_updates_per_batch=1)
     env = dataclasses.replace(cfg.env, max_episode_steps=SMOKE_EPISODE_STEPS)
     return dataclasses.replace(cfg, env=env, eval_envs_per_family=2)
-  return train.make_config(preset, args["variant"], envs, steps, seed, args["families"])
+  return train.make_config(preset, args["variant"], envs, steps, seed, args["families"],
+                           physics=physics)
 
 
 def run_dir(exp: ExperimentConfig, row: Row, seed: int) -> str:
@@ -221,7 +233,7 @@ def run_dir(exp: ExperimentConfig, row: Row, seed: int) -> str:
 
 
 def exp_run_config(exp: ExperimentConfig, row: Row, seed: int):
-  return run_config(exp.preset, row, seed, exp.steps, exp.envs, exp.smoke)
+  return run_config(exp.preset, row, seed, exp.steps, exp.envs, exp.smoke, exp.train_physics)
 
 
 # ----------------------------------------------------------------------------
@@ -269,7 +281,8 @@ def _ledger(path: str) -> list:
 def _write_manifest(path: str, exp: ExperimentConfig, row: Row, seed: int) -> None:
   os.makedirs(path, exist_ok=True)
   manifest = {"row": row.make_config_args(), "run_id": row.run_id, "preset": exp.preset,
-              "seed": seed, "steps": exp.steps, "envs": exp.envs, "smoke": exp.smoke}
+              "seed": seed, "steps": exp.steps, "envs": exp.envs, "smoke": exp.smoke,
+              "train_physics": exp.train_physics}
   with open(os.path.join(path, RUN_MANIFEST), "w") as f:
     json.dump(manifest, f, indent=1)
 
@@ -284,7 +297,8 @@ def load_run(path: str):
   with open(f) as fh:
     m = json.load(fh)
   row = Row(m["run_id"], m["row"]["variant"], m["row"]["families"])
-  cfg = run_config(m["preset"], row, m["seed"], m["steps"], m["envs"], m["smoke"])
+  cfg = run_config(m["preset"], row, m["seed"], m["steps"], m["envs"], m["smoke"],
+                   m.get("train_physics"))
   run, params = train.load_policy(path, cfg)
   return run, params, m
 
@@ -726,6 +740,9 @@ def make_parser(prog: str, description: str, row_keys: Sequence[str], table: str
   p.add_argument("--eval-physics", default=None,
                  help="paper (1 kHz physics, the paper's) or run (the run's own physics) for "
                       "the evaluation; default paper with --preset gpu, run with cpu")
+  p.add_argument("--train-physics", default=None,
+                 help="training physics: paper (1 kHz) or fast (500 Hz, same 100 Hz policy); "
+                      "default the preset's (gpu: paper). Use another --runs-dir per choice")
   p.add_argument("--runs-dir", default=None,
                  help="where the training runs live, shared by both tables (default "
                       "runs/tables/PRESET; --smoke: runs/tables/smoke)")
@@ -779,7 +796,7 @@ def config_from_args(args, table: str, table_rows: dict) -> ExperimentConfig:
           SMOKE_PER_SCENE if smoke else 200),
       max_steps=args.max_steps if args.max_steps is not None else (
           SMOKE_MAX_STEPS if smoke else None),
-      eval_physics=eval_physics,
+      eval_physics=eval_physics, train_physics=args.train_physics,
       runs_dir=args.runs_dir or os.path.join("runs", "tables", tag),
       out=args.out or (os.path.join("runs", "tables", "smoke", table) if smoke
                        else os.path.join("experiments", "results", f"{table}_{preset}")),

@@ -62,6 +62,7 @@ def no_training(monkeypatch):
     (["--preset", "tpu"], "preset='tpu'"),
     (["--smoke", "--preset", "gpu"], "preset='gpu'"),
     (["--eval-physics", "warp"], "eval_physics='warp'"),
+    (["--train-physics", "warp"], "train_physics='warp'"),
     (["--max-steps", "0"], "max_steps=0"),
     (["--smoke", "--envs", "3", "--rows", "multi"], "num_minibatches=2"),  # 3 envs, 2 minibatches
 ])
@@ -288,6 +289,19 @@ def test_foot_heights_figure_and_traces(smoke):
     assert np.all(np.isfinite(h)) and np.all(np.abs(h) < 0.5)
     assert tr["outcome"] in foot_heights.OUTCOMES + ("running",)
   assert res["runs"]["PMTG (full)"]["run_dir"].endswith("full_seed0")
+
+
+def test_train_physics_reaches_the_run_config():
+  """--train-physics fast: the runs train at 500 Hz; the scenes' evaluation
+  keeps its own physics (eval_physics)."""
+  row = tables.Row("r", "full")
+  assert tables.run_config("gpu", row, 0).env.physics.physics_dt == 0.001
+  fast = tables.run_config("gpu", row, 0, physics="fast")
+  assert fast.env.physics.physics_dt == 0.002 and fast.env.physics.action_repeat == 5
+  args = table3.make_parser().parse_args(["--train-physics", "fast", "--rows", "full"])
+  exp = tables.config_from_args(args, table3.TABLE, table3.rows())
+  assert exp.train_physics == "fast" and exp.eval_physics == "paper"
+  assert tables.exp_run_config(exp, exp.rows[0], 0).env.physics.physics_dt == 0.002
 
 
 def test_runs_differing_only_in_seed_share_one_trainer(smoke):
