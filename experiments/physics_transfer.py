@@ -1,0 +1,108 @@
+"""Does a policy trained at one physics rate keep its tcr at another?
+
+    python experiments/physics_transfer.py experiments/results/cpu_default_2026-12-14b
+    python experiments/physics_transfer.py RUN_DIR --physics fast,paper --out transfer.json
+
+Issue 8 allows training at the faster physics preset (``fast``: 500 Hz, 5
+steps per 100 Hz action) only if fidelity measurably holds at the paper's
+1 kHz (``paper``: 10 steps per action). This script measures it for a
+trained run (``train.load_policy``): the same deterministic evaluation that
+``mjx_loco.train`` writes to ``eval.json`` (``rollout.evaluate``, one episode
+per environment, the run's ``eval_envs_per_family`` per family, key
+``seed + 1``: the same tasks), once per physics preset in ``--physics``, for
+the policy and the open-loop TG beside it. Only the physics differs between
+the columns: same tasks, observation, action and policy. At the run's own
+physics the policy's row reproduces its ``eval.json`` (a check that the
+comparison is like for like).
+
+Writes ``--out`` (JSON: per physics the policy's and the TG's table rows,
+plus a stamp: revision, device, command, date) and prints a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from typing import Optional, Sequence
+
+if __package__ in (None, ""):
+  sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def measure(run_dir: str, physics: Sequence[str], envs_per_family: Optional[int] = None,
+            max_steps: Optional[int] = None, baseline: bool = True) -> dict:
+  """Per physics preset: {"physics": PhysicsConfig fields, "policy": table,
+  "open_loop_tg": table (if baseline)}."""
+  import jax
+  from mjx_loco import env as nav_env
+  from mjx_loco import robot, rollout, train
+  run, params = train.load_policy(run_dir)
+  n = run.cfg.eval_envs_per_family if envs_per_family is None else envs_per_family
+  key = jax.random.PRNGKey(run.cfg.seed + 1)   # train.evaluate_policy's key: the same tasks
+  out = {}
+  for name in physics:
+    phys = robot.physics_preset(name)
+    env = run.env if phys == run.env.config.physics else nav_env.NavEnv(
+        dataclasses.replace(run.env.config, physics=phys))
+    row = {"physics": dataclasses.asdict(phys), "own": env is run.env}
+    row["policy"] = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
+                                     deterministic=True, max_steps=max_steps, verbose=False).table
+    if baseline:
+      tg, tg_params = rollout.open_loop_policy(env)
+      row["open_loop_tg"] = rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
+                                             max_steps=max_steps, verbose=False).table
+    out[name] = row
+  return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> dict:
+  from mjx_loco import jax_cache, robot
+  p = argparse.ArgumentParser(prog="python experiments/physics_transfer.py",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("run_dir", help="a trained run (mjx_loco.train --out DIR)")
+  p.add_argument("--physics", default="fast,paper",
+                 help=f"comma-separated physics presets to evaluate at (of {robot.PRESETS})")
+  p.add_argument("--envs-per-family", type=int, default=None,
+                 help="episodes per family (default: the run's, as in its eval.json)")
+  p.add_argument("--max-steps", type=int, default=None,
+                 help="cap on the episode length (default: every episode ends by itself)")
+  p.add_argument("--no-baseline", action="store_true", help="skip the open-loop TG rows")
+  p.add_argument("--out", default=None, help="write the JSON here")
+  args = p.parse_args(argv)
+  physics = [s.strip() for s in args.physics.split(",") if s.strip()]
+  bad = [s for s in physics if s not in robot.PRESETS]
+  if not physics or bad or len(set(physics)) != len(physics):
+    raise ValueError(f"physics={args.physics!r} is invalid: accepted values are distinct "
+                     f"names of {robot.PRESETS}, comma-separated")
+  if args.envs_per_family is not None and args.envs_per_family < 1:
+    raise ValueError(f"envs_per_family={args.envs_per_family!r} is invalid: accepted range "
+                     "is [1, inf)")
+  jax_cache.enable_from_env()
+  from experiments import tables
+  rows = measure(args.run_dir, physics, args.envs_per_family, args.max_steps,
+                 not args.no_baseline)
+  for name, row in rows.items():
+    hz = 1.0 / row["physics"]["physics_dt"]
+    line = f"{name:6s} {hz:5.0f} Hz" + (" (the run's own)" if row["own"] else "")
+    for who in ("policy", "open_loop_tg"):
+      if who in row:
+        a = row[who]["all"]
+        line += (f" | {who}: tcr {a['tcr_mean']:.3f} +- {a['tcr_std']:.3f}, success "
+                 f"{a['success_mean']:.3f}, fall {a['fall_rate']:.3f}, n {a['n']}")
+    print(line, flush=True)
+  report = {"run_dir": args.run_dir, "rows": rows,
+            "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
+                      "command": list(sys.argv), "argv": list(argv or sys.argv[1:]),
+                      "date": tables._now()}}
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(report, f, indent=1, default=float)
+  return report
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,45 @@
+"""experiments/physics_transfer.py: one trained run evaluated at two physics
+rates, same tasks; bad flags fail before anything compiles."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from experiments import physics_transfer
+
+RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                       "experiments", "results", "cpu_default_2026-12-14b")
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--physics", "warp"], "physics='warp'"),
+    (["--physics", "fast,fast"], "physics='fast,fast'"),
+    (["--envs-per-family", "0"], "envs_per_family=0"),
+])
+def test_bad_flags_raise_before_anything_runs(argv, text, monkeypatch):
+  from mjx_loco import train
+
+  def refuse(*a, **k):
+    raise AssertionError("loaded despite a bad flag")
+  monkeypatch.setattr(train, "load_policy", refuse)
+  with pytest.raises(ValueError, match="invalid") as e:
+    physics_transfer.main([RUN_DIR] + argv)
+  assert text in str(e.value)
+
+
+def test_two_rates_same_tasks(tmp_path):
+  out = tmp_path / "t.json"
+  report = physics_transfer.main([RUN_DIR, "--physics", "fast,paper", "--envs-per-family", "2",
+                                  "--max-steps", "30", "--no-baseline", "--out", str(out)])
+  rows = report["rows"]
+  assert rows["fast"]["own"] and not rows["paper"]["own"]   # the CPU run trained at 500 Hz
+  assert rows["fast"]["physics"]["physics_dt"] == 0.002
+  assert rows["paper"]["physics"]["physics_dt"] == 0.001
+  assert rows["paper"]["physics"]["action_repeat"] == 10
+  for r in rows.values():
+    assert r["policy"]["all"]["n"] == 2 and "open_loop_tg" not in r
+    assert np.isfinite(r["policy"]["all"]["tcr_mean"])
+  on_disk = json.loads(out.read_text())
+  assert on_disk["stamp"]["revision"] and on_disk["rows"].keys() == rows.keys()
