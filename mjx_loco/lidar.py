@@ -716,6 +716,13 @@ def _first_round(grid, hf, block_max, block_level, num_block_columns, window, ra
   return jax.lax.cond(count <= capacity, compacted, everyone, None)
 
 
+def _num_block_columns(grid: GridConfig, max_range: float, block_level: int) -> int:
+  """Block columns the candidate search spans: unit directions advance the
+  track at most max_range / cell columns (plus the partial blocks at both ends)."""
+  reach = min(max(grid.ncol, grid.nrow), int(math.ceil(max_range / grid.cell)) + 2)
+  return -(-reach // (2 ** block_level)) + 2
+
+
 def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
                max_range: float, block_level: int, window: int, schedule, first_share=None):
   """Every ray of a flat batch (from any terrains): (distances, rounds per ray).
@@ -728,9 +735,7 @@ def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
   any left (it runs zero times unless a buffer overflowed).
   """
   num_rays = rays.t_start.shape[0]
-  # Unit directions: the track advances at most max_range / cell columns.
-  reach = min(max(grid.ncol, grid.nrow), int(math.ceil(max_range / grid.cell)) + 2)
-  num_block_columns = -(-reach // (2 ** block_level)) + 2
+  num_block_columns = _num_block_columns(grid, max_range, block_level)
   one_round = jax.vmap(lambda ray, t: _round(grid, hf, block_max, block_level, num_block_columns,
                                              window, ray, t))
   live = rays.t_start <= rays.t_stop
@@ -863,6 +868,17 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
   _check_schedule(schedule)
   if first_share is not None:
     _check_float("first_share", first_share, 0.0, 1.0, lo_open=True)
+  hf, pyramids, rays, batch, norm = _batch_rays(terrains, grid, origins, directions, max_range,
+                                                pyramids, block_level, terrains_t)
+  dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
+                            block_level, window, schedule, first_share)
+  return dist.reshape(batch) / norm, rounds.reshape(batch)
+
+
+def _batch_rays(terrains, grid, origins, directions, max_range, pyramids, block_level,
+                terrains_t=None):
+  """Every terrain's heights in one flat array and every ray set up against
+  its own: (heights, pyramids, rays, ray batch shape, direction norms)."""
   terrains = jnp.asarray(terrains, jnp.float32)
   num_envs = terrains.shape[0]
   if pyramids is None:
@@ -884,15 +900,12 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                      f"({num_envs}, ..., 3), one leading entry per terrain")
   batch = origins.shape[:-1]
   unit, norm = _unit(directions)
-  per_ray = int(np.prod(batch[1:]))
-  env = jnp.repeat(jnp.arange(num_envs, dtype=jnp.int32), per_ray)
+  env = jnp.repeat(jnp.arange(num_envs, dtype=jnp.int32), int(np.prod(batch[1:])))
   num_blocks = pyramids.block_max.shape[-1]
   rays = jax.vmap(lambda o, d, e: _setup(grid, hf, o, d, max_range, pyramids.top[e],
                                          e * grid.nrow * grid.ncol, e * num_blocks))(
       origins.reshape(-1, 3), unit.reshape(-1, 3), env)
-  dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
-                            block_level, window, schedule, first_share)
-  return dist.reshape(batch) / norm, rounds.reshape(batch)
+  return hf, pyramids, rays, batch, norm
 
 
 def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
@@ -906,24 +919,9 @@ def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
   by the block maxima alone. The share of True is what ``BATCH_FIRST_SHARE``
   must hold. Arguments as ``raycast_heightfield_batch``.
   """
-  terrains = jnp.asarray(terrains, jnp.float32)
-  num_envs = terrains.shape[0]
-  if pyramids is None:
-    pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
-  scale_offset = _as_heights(grid, terrains[0])
-  hf = _Heights(jax.vmap(lambda t: _as_heights(grid, t).flat)(terrains).reshape(-1),
-                scale_offset.scale, scale_offset.offset)
-  origins = jnp.asarray(origins, jnp.float32)
-  directions = jnp.broadcast_to(jnp.asarray(directions, jnp.float32), origins.shape)
-  batch = origins.shape[:-1]
-  unit, _ = _unit(directions)
-  env = jnp.repeat(jnp.arange(num_envs, dtype=jnp.int32), int(np.prod(batch[1:])))
-  num_blocks = pyramids.block_max.shape[-1]
-  rays = jax.vmap(lambda o, d, e: _setup(grid, hf, o, d, max_range, pyramids.top[e],
-                                         e * grid.nrow * grid.ncol, e * num_blocks))(
-      origins.reshape(-1, 3), unit.reshape(-1, 3), env)
-  reach = min(max(grid.ncol, grid.nrow), int(math.ceil(max_range / grid.cell)) + 2)
-  num_block_columns = -(-reach // (2 ** block_level)) + 2
+  _, pyramids, rays, batch, _ = _batch_rays(terrains, grid, origins, directions, max_range,
+                                            pyramids, block_level)
+  num_block_columns = _num_block_columns(grid, float(max_range), block_level)
   block_max = pyramids.block_max.reshape(-1)
   t_cand = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
                                                  ray, ray.t_start))(rays)
