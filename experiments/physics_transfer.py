@@ -2,6 +2,7 @@
 
     python experiments/physics_transfer.py experiments/results/cpu_default_2026-12-14b
     python experiments/physics_transfer.py RUN_DIR --physics fast,paper --out transfer.json
+    python experiments/physics_transfer.py --preset gpu --envs-per-family 4   # the TG alone
 
 Issue 8 allows training at the faster physics preset (``fast``: 500 Hz, 5
 steps per 100 Hz action) only if fidelity measurably holds at the paper's
@@ -13,7 +14,10 @@ per environment, the run's ``eval_envs_per_family`` per family, key
 the policy and the open-loop TG beside it. Only the physics differs between
 the columns: same tasks, observation, action and policy. At the run's own
 physics the policy's row reproduces its ``eval.json`` (a check that the
-comparison is like for like).
+comparison is like for like). Without a run, ``--preset NAME`` evaluates the
+open-loop TG alone on that training preset's task mix (``make_config(NAME)``,
+seed 0): how the physics rate changes the gait the policies start from, on
+every family.
 
 Writes ``--out`` (JSON: per physics the policy's and the TG's table rows,
 plus a stamp: revision, device, command, date) and prints a summary.
@@ -58,12 +62,35 @@ def measure(run_dir: str, physics: Sequence[str], envs_per_family: Optional[int]
   return out
 
 
+def measure_tg(preset: str, physics: Sequence[str], envs_per_family: Optional[int] = None,
+               max_steps: Optional[int] = None) -> dict:
+  """``measure`` for the open-loop TG alone on ``preset``'s tasks (no run)."""
+  import jax
+  from mjx_loco import env as nav_env
+  from mjx_loco import robot, rollout, train
+  cfg = train.make_config(preset)
+  n = cfg.eval_envs_per_family if envs_per_family is None else envs_per_family
+  key = jax.random.PRNGKey(cfg.seed + 1)
+  out = {}
+  for name in physics:
+    phys = robot.physics_preset(name)
+    env = nav_env.NavEnv(dataclasses.replace(cfg.env, physics=phys))
+    tg, tg_params = rollout.open_loop_policy(env)
+    out[name] = {"physics": dataclasses.asdict(phys), "own": phys == cfg.env.physics,
+                 "open_loop_tg": rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
+                                                  max_steps=max_steps, verbose=False).table}
+  return out
+
+
 def main(argv: Optional[Sequence[str]] = None) -> dict:
   from mjx_loco import jax_cache, robot
   p = argparse.ArgumentParser(prog="python experiments/physics_transfer.py",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument("run_dir", help="a trained run (mjx_loco.train --out DIR)")
+  p.add_argument("run_dir", nargs="?", default=None,
+                 help="a trained run (mjx_loco.train --out DIR); or give --preset")
+  p.add_argument("--preset", default=None,
+                 help="no run: the open-loop TG alone on this training preset's tasks (cpu, gpu)")
   p.add_argument("--physics", default="fast,paper",
                  help=f"comma-separated physics presets to evaluate at (of {robot.PRESETS})")
   p.add_argument("--envs-per-family", type=int, default=None,
@@ -73,6 +100,12 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   p.add_argument("--no-baseline", action="store_true", help="skip the open-loop TG rows")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
+  from mjx_loco import train
+  if (args.run_dir is None) == (args.preset is None):
+    raise ValueError(f"run_dir={args.run_dir!r} is invalid with preset={args.preset!r}: "
+                     "accepted is exactly one of a run directory and --preset")
+  if args.preset is not None and args.preset not in train.PRESETS:
+    raise ValueError(f"preset={args.preset!r} is invalid: accepted values are {train.PRESETS}")
   physics = [s.strip() for s in args.physics.split(",") if s.strip()]
   bad = [s for s in physics if s not in robot.PRESETS]
   if not physics or bad or len(set(physics)) != len(physics):
@@ -83,8 +116,11 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                      "is [1, inf)")
   jax_cache.enable_from_env()
   from experiments import tables
-  rows = measure(args.run_dir, physics, args.envs_per_family, args.max_steps,
-                 not args.no_baseline)
+  if args.preset is not None:
+    rows = measure_tg(args.preset, physics, args.envs_per_family, args.max_steps)
+  else:
+    rows = measure(args.run_dir, physics, args.envs_per_family, args.max_steps,
+                   not args.no_baseline)
   for name, row in rows.items():
     hz = 1.0 / row["physics"]["physics_dt"]
     line = f"{name:6s} {hz:5.0f} Hz" + (" (the run's own)" if row["own"] else "")
@@ -94,7 +130,13 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
         line += (f" | {who}: tcr {a['tcr_mean']:.3f} +- {a['tcr_std']:.3f}, success "
                  f"{a['success_mean']:.3f}, fall {a['fall_rate']:.3f}, n {a['n']}")
     print(line, flush=True)
-  report = {"run_dir": args.run_dir, "rows": rows,
+    for who in ("policy", "open_loop_tg"):
+      groups = [g for g in row.get(who, {}) if g != "all"]
+      if len(groups) > 1:
+        print("   " + who + ": " + ", ".join(
+            f"{g} {row[who][g]['tcr_mean']:.2f}/{row[who][g]['fall_rate']:.2f}" for g in groups)
+            + "  (tcr/fall rate per family)", flush=True)
+  report = {"run_dir": args.run_dir, "preset": args.preset, "rows": rows,
             "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
                       "command": list(sys.argv), "argv": list(argv or sys.argv[1:]),
                       "date": tables._now()}}

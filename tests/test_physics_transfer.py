@@ -17,6 +17,7 @@ RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
     (["--physics", "warp"], "physics='warp'"),
     (["--physics", "fast,fast"], "physics='fast,fast'"),
     (["--envs-per-family", "0"], "envs_per_family=0"),
+    (["--preset", "cpu"], "exactly one of a run directory and --preset"),
 ])
 def test_bad_flags_raise_before_anything_runs(argv, text, monkeypatch):
   from mjx_loco import train
@@ -43,3 +44,19 @@ def test_two_rates_same_tasks(tmp_path):
     assert np.isfinite(r["policy"]["all"]["tcr_mean"])
   on_disk = json.loads(out.read_text())
   assert on_disk["stamp"]["revision"] and on_disk["rows"].keys() == rows.keys()
+
+
+def test_preset_mode_runs_the_tg_alone(monkeypatch):
+  from mjx_loco import train
+
+  def refuse(*a, **k):
+    raise AssertionError("no run is loaded in --preset mode")
+  monkeypatch.setattr(train, "load_policy", refuse)
+  with pytest.raises(ValueError, match="preset='tpu' is invalid"):
+    physics_transfer.main(["--preset", "tpu"])
+  with pytest.raises(ValueError, match="exactly one"):
+    physics_transfer.main([])
+  report = physics_transfer.main(["--preset", "cpu", "--physics", "fast", "--envs-per-family",
+                                  "1", "--max-steps", "5"])
+  row = report["rows"]["fast"]
+  assert row["own"] and "policy" not in row and row["open_loop_tg"]["all"]["n"] == 1
