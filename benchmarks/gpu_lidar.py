@@ -132,10 +132,11 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
 # buffer share). Shorter windows and larger blocks leave more rays
 # unresolved after a round (each row reports its continued_fraction), so
 # their buffers are sized with headroom over that; a buffer too small costs
-# time (the full-batch fallback loop), never accuracy. The copy (``lidar.transpose_terrains``, built outside the
-# timing like the pyramid) lets rays that run along the rows read contiguous
-# memory in the window; the share is ``first_share`` (None: round 1 runs the
-# window for every ray, as before 2026-12-14's compaction).
+# time (the full-batch fallback loop), never accuracy. The copy
+# (``lidar.transpose_terrains``, built outside the timing like the pyramid)
+# lets rays that run along the rows read contiguous memory in the window;
+# the share is ``first_share`` (None: round 1 runs the window for every ray,
+# as before 2026-12-14's compaction).
 _S32 = ((0.06, 2), (0.01, None))
 _S16 = ((0.14, 1), (0.04, 1), (0.01, None))
 TUNING = (
@@ -164,15 +165,22 @@ def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
   return compile_s, float(np.median(runs)), out
 
 
-def window_fractions(grid: GridConfig, num_envs: int) -> dict:
+def benchmark_scene(grid: GridConfig, num_envs: int, cfg: lidar.LidarConfig = lidar.DEFAULT):
+  """(heights, hfield data, origins, directions) of the benchmark: key 0's
+  terrains, key 1's sensor poses."""
+  heights = benchmark_terrains(grid, jax.random.PRNGKey(0), num_envs)
+  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
+  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+  return heights, hfield, origins, dirs
+
+
+def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
   """Share of the default pattern's rays that round 1's window runs for
   (``lidar.first_window_rays``), overall and per benchmark family: what
   ``lidar.BATCH_FIRST_SHARE`` must hold. Deterministic (no timing): the
   same on any backend."""
   cfg = lidar.DEFAULT
-  heights = benchmark_terrains(grid, jax.random.PRNGKey(0), num_envs)
-  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
-  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+  num_envs = hfield.shape[0]
   want = np.asarray(jax.jit(lambda h, o, d: lidar.first_window_rays(h, grid, o, d, cfg.max_range))(
       hfield, origins, dirs)).reshape(num_envs, -1)
   names = ("rugged", "stairs", "pillars_holes", "cliff")
@@ -188,8 +196,7 @@ def run(report: dict, quick: bool) -> None:
   repeats = 2 if quick else 10
   cfg = lidar.DEFAULT
   key = jax.random.PRNGKey(0)
-  heights = benchmark_terrains(grid, key, num_envs)
-  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
+  heights, hfield, origins_default, dirs_default = benchmark_scene(grid, num_envs, cfg)
   report.update(device=str(jax.devices()[0].device_kind), backend=jax.default_backend(),
                 num_envs=num_envs, grid=list(grid.shape), cell=grid.cell, quick=quick,
                 pattern=[cfg.channels, cfg.azimuths], max_range=cfg.max_range,
@@ -247,7 +254,7 @@ def run(report: dict, quick: bool) -> None:
   # Per policy step: a scan every step (noise and normalisation included), and
   # the default refresh: refresh_interval policy steps of ``update`` (the
   # batch-level cond skips the cast on the other steps), divided by it.
-  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+  origins, dirs = origins_default, dirs_default
 
   def full_scan(data, pyr, o, d, k):
     dist = lidar.raycast_heightfield_batch(data, grid, o, d, cfg.max_range, pyr)
@@ -269,7 +276,7 @@ def run(report: dict, quick: bool) -> None:
   _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
   report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
 
-  report["round1_window_fraction"] = window_fractions(grid, num_envs)
+  report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
 
   # Tuning sweep: the batched cast (pyramids of each level built outside).
   rows = []
@@ -308,7 +315,9 @@ def main():
   args = parser.parse_args()
   report: dict = {}
   if args.window_fractions:
-    report["round1_window_fraction"] = window_fractions(GridConfig(), args.window_fractions)
+    grid = GridConfig()
+    _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)
+    report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
   else:
     run(report, args.quick)
   text = json.dumps(report, indent=1, sort_keys=True)

@@ -36,49 +36,43 @@ if __package__ in (None, ""):
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def measure(run_dir: str, physics: Sequence[str], envs_per_family: Optional[int] = None,
-            max_steps: Optional[int] = None, baseline: bool = True) -> dict:
-  """Per physics preset: {"physics": PhysicsConfig fields, "policy": table,
-  "open_loop_tg": table (if baseline)}."""
+def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optional[str] = None,
+            envs_per_family: Optional[int] = None, max_steps: Optional[int] = None,
+            baseline: bool = True) -> dict:
+  """Per physics preset: {"physics": PhysicsConfig fields, "own": whether it is
+  the training physics, "policy": table (a run only), "open_loop_tg": table
+  (with ``baseline``, and always without a run)}.
+
+  ``run_dir``: a trained run (its env, policy and evaluation tasks);
+  ``preset``: no run, the open-loop TG alone on that preset's tasks.
+  """
   import jax
   from mjx_loco import env as nav_env
   from mjx_loco import robot, rollout, train
-  run, params = train.load_policy(run_dir)
-  n = run.cfg.eval_envs_per_family if envs_per_family is None else envs_per_family
-  key = jax.random.PRNGKey(run.cfg.seed + 1)   # train.evaluate_policy's key: the same tasks
+  if run_dir is not None:
+    run, params = train.load_policy(run_dir)
+    cfg, own_env = run.cfg, run.env
+  else:
+    run, cfg = None, train.make_config(preset)
+    own_env = None
+  n = cfg.eval_envs_per_family if envs_per_family is None else envs_per_family
+  key = jax.random.PRNGKey(cfg.seed + 1)   # train.evaluate_policy's key: the same tasks
   out = {}
   for name in physics:
     phys = robot.physics_preset(name)
-    env = run.env if phys == run.env.config.physics else nav_env.NavEnv(
-        dataclasses.replace(run.env.config, physics=phys))
-    row = {"physics": dataclasses.asdict(phys), "own": env is run.env}
-    row["policy"] = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
-                                     deterministic=True, max_steps=max_steps, verbose=False).table
-    if baseline:
+    own = phys == cfg.env.physics
+    env = own_env if (own and own_env is not None) else nav_env.NavEnv(
+        dataclasses.replace(cfg.env, physics=phys))
+    row = {"physics": dataclasses.asdict(phys), "own": own}
+    if run is not None:
+      row["policy"] = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
+                                       deterministic=True, max_steps=max_steps,
+                                       verbose=False).table
+    if baseline or run is None:
       tg, tg_params = rollout.open_loop_policy(env)
       row["open_loop_tg"] = rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
                                              max_steps=max_steps, verbose=False).table
     out[name] = row
-  return out
-
-
-def measure_tg(preset: str, physics: Sequence[str], envs_per_family: Optional[int] = None,
-               max_steps: Optional[int] = None) -> dict:
-  """``measure`` for the open-loop TG alone on ``preset``'s tasks (no run)."""
-  import jax
-  from mjx_loco import env as nav_env
-  from mjx_loco import robot, rollout, train
-  cfg = train.make_config(preset)
-  n = cfg.eval_envs_per_family if envs_per_family is None else envs_per_family
-  key = jax.random.PRNGKey(cfg.seed + 1)
-  out = {}
-  for name in physics:
-    phys = robot.physics_preset(name)
-    env = nav_env.NavEnv(dataclasses.replace(cfg.env, physics=phys))
-    tg, tg_params = rollout.open_loop_policy(env)
-    out[name] = {"physics": dataclasses.asdict(phys), "own": phys == cfg.env.physics,
-                 "open_loop_tg": rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
-                                                  max_steps=max_steps, verbose=False).table}
   return out
 
 
@@ -116,11 +110,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                      "is [1, inf)")
   jax_cache.enable_from_env()
   from experiments import tables
-  if args.preset is not None:
-    rows = measure_tg(args.preset, physics, args.envs_per_family, args.max_steps)
-  else:
-    rows = measure(args.run_dir, physics, args.envs_per_family, args.max_steps,
-                   not args.no_baseline)
+  rows = measure(physics, args.run_dir, args.preset, args.envs_per_family, args.max_steps,
+                 not args.no_baseline)
   for name, row in rows.items():
     hz = 1.0 / row["physics"]["physics_dt"]
     line = f"{name:6s} {hz:5.0f} Hz" + (" (the run's own)" if row["own"] else "")

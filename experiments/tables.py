@@ -25,8 +25,9 @@ weights and schedule: they only decide which tasks training draws) set to
 the preset's, so that every row's policy runs in one compiled evaluation per
 network architecture and PMTG mode. ``--train-physics fast`` trains every
 run at 500 Hz physics (the same 100 Hz policy; issue 8 allows the faster
-preset for training while evaluation stays at the paper's 1 kHz). Scene sizes come from
-``render.scene_config_for`` (narrowed offices on small grids). Evaluation
+preset for training while evaluation stays at the paper's 1 kHz). Scene
+sizes come from ``render.scene_config_for`` (narrowed offices on small
+grids). Evaluation
 results are kept in the run directory (``scene_eval/<hash>.json``, keyed by
 the evaluation environment, scene config, episode count, step cap, key and
 the policy's iteration) and reused; delete it to recompute.

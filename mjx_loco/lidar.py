@@ -688,14 +688,12 @@ def _first_round(grid, hf, block_max, block_level, num_block_columns, window, ra
   runs over every ray instead (``lax.cond``: only one branch executes).
   Both give the same per-ray results as ``_round``.
   """
-  window_from = jax.vmap(lambda ray, t, c: _window_from(grid, hf, window, ray, t, c))
   if first_share is None:
     return jax.vmap(lambda ray, t: _round(grid, hf, block_max, block_level, num_block_columns,
                                           window, ray, t))(rays, rays.t_start)
+  window_from = jax.vmap(lambda ray, t, c: _window_from(grid, hf, window, ray, t, c))
   num_rays = rays.t_start.shape[0]
-  t_cand = jax.vmap(lambda ray, t: _first_candidate(
-      grid, block_level, num_block_columns, block_max, ray, t))(rays, rays.t_start)
-  want = (rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)
+  t_cand, want = _round1_candidates(grid, block_max, block_level, num_block_columns, rays)
   count = jnp.sum(want)
   capacity = max(1, min(num_rays, int(math.ceil(first_share * num_rays))))
 
@@ -714,6 +712,14 @@ def _first_round(grid, hf, block_max, block_level, num_block_columns, window, ra
     return window_from(rays, rays.t_start, t_cand)
 
   return jax.lax.cond(count <= capacity, compacted, everyone, None)
+
+
+def _round1_candidates(grid, block_max, block_level, num_block_columns, rays: _Ray):
+  """Round 1's candidate search over a batch: (first candidate parameter,
+  whether the ray needs the exact window: live and with a candidate)."""
+  t_cand = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
+                                                 ray, ray.t_start))(rays)
+  return t_cand, (rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)
 
 
 def _num_block_columns(grid: GridConfig, max_range: float, block_level: int) -> int:
@@ -921,11 +927,9 @@ def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
   """
   _, pyramids, rays, batch, _ = _batch_rays(terrains, grid, origins, directions, max_range,
                                             pyramids, block_level)
-  num_block_columns = _num_block_columns(grid, float(max_range), block_level)
-  block_max = pyramids.block_max.reshape(-1)
-  t_cand = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
-                                                 ray, ray.t_start))(rays)
-  return ((rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)).reshape(batch)
+  _, want = _round1_candidates(grid, pyramids.block_max.reshape(-1), block_level,
+                               _num_block_columns(grid, float(max_range), block_level), rays)
+  return want.reshape(batch)
 
 
 def raycast_heightfield_batch(terrains: jax.Array, grid: GridConfig, origins: jax.Array,

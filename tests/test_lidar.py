@@ -363,12 +363,28 @@ def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
   o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
   ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
   assert lidar.BATCH_FIRST_SHARE is not None
-  for share in (None, 1e-3):
+  # share 1.0: the buffer holds every ray, so the compacted branch always runs.
+  for share in (None, 1e-3, 1.0):
     fn = jax.jit(lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
         t, SMALL, oo, dd, FAR, first_share=fs))
     dist, rounds = (np.asarray(x) for x in fn(agreement_data["hfield"], o, d))
     assert not compare(dist, ref_d, tol=1e-5).any(), share
     np.testing.assert_array_equal(rounds, ref_r)
+  # The default share with a partly filled buffer: half the rays point up
+  # (no candidate), so the candidates fit in BATCH_FIRST_SHARE of the batch.
+  up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), d.shape)
+  o2 = np.concatenate([o, o + np.array([0.0, 0.0, 3.0])], axis=1)
+  d2 = np.concatenate([d, up], axis=1)
+  share_needed = np.asarray(lidar.first_window_rays(agreement_data["hfield"], SMALL, o2, d2,
+                                                    FAR)).mean()
+  assert 0 < share_needed <= lidar.BATCH_FIRST_SHARE
+  outs = [tuple(np.asarray(x) for x in jax.jit(
+      lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
+          t, SMALL, oo, dd, FAR, first_share=fs))(agreement_data["hfield"], o2, d2))
+          for share in (lidar.BATCH_FIRST_SHARE, None)]
+  assert not compare(outs[0][0], outs[1][0], tol=1e-5).any()
+  np.testing.assert_array_equal(outs[0][1], outs[1][1])
+  assert not np.isfinite(outs[0][0][:, 1024:]).any()
   with pytest.raises(ValueError, match="first_share=0.0 is invalid"):
     lidar.raycast_heightfield_batch_stats(agreement_data["hfield"], SMALL, o[:, :4], d[:, :4],
                                           FAR, first_share=0.0)

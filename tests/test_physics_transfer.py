@@ -30,7 +30,10 @@ def test_bad_flags_raise_before_anything_runs(argv, text, monkeypatch):
   assert text in str(e.value)
 
 
-def test_two_rates_same_tasks(tmp_path):
+def test_two_rates_in_one_report(tmp_path):
+  """Both rates evaluated and labelled; only the first is the run's own.
+  (That the own row reproduces the run's eval.json is shown by the full
+  command in README, too long for a test.)"""
   out = tmp_path / "t.json"
   report = physics_transfer.main([RUN_DIR, "--physics", "fast,paper", "--envs-per-family", "2",
                                   "--max-steps", "30", "--no-baseline", "--out", str(out)])
