@@ -200,7 +200,7 @@ def run(report: dict, quick: bool) -> None:
   report.update(device=str(jax.devices()[0].device_kind), backend=jax.default_backend(),
                 num_envs=num_envs, grid=list(grid.shape), cell=grid.cell, quick=quick,
                 pattern=[cfg.channels, cfg.azimuths], max_range=cfg.max_range,
-                block_level=lidar.BLOCK_LEVEL, window_columns=lidar.WINDOW_COLUMNS,
+                block_level=lidar.BLOCK_LEVEL, window_columns=lidar.BATCH_WINDOW_COLUMNS,
                 batch_schedule=str(lidar.BATCH_SCHEDULE), first_share=lidar.BATCH_FIRST_SHARE,
                 refresh_interval=cfg.refresh_interval)
 

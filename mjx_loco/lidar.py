@@ -77,20 +77,22 @@ fixed-size, fully fused reductions that keep no state in memory:
    track, two per block column, are tested against the block maxima
    (``build_pyramid``, 38 x 38 per terrain, built once per episode); the
    first block whose maximum the ray dips to is the candidate;
-2. exact window: the next ``WINDOW_COLUMNS`` (32) cell columns from the
-   candidate are tested cell by cell (two cells per column), and the first
-   crossing is the hit.
+2. exact window: the next cell columns from the candidate (32 in the
+   per-env cast, ``WINDOW_COLUMNS``; 16 in the batched one,
+   ``BATCH_WINDOW_COLUMNS``) are tested cell by cell (two cells per column),
+   and the first crossing is the hit.
 
-One round resolves ~96% of the rays (hit, or nothing before range, grid
-edge or the terrain's highest point). The rest, whose window ended without
-a hit, are compacted into a small buffer (``BATCH_SCHEDULE``: 6% of the
-batch for two rounds, then 1% until done) so the finishing loop runs over
-few rays; rays that overflow a buffer carry on in the next one and finally
-in the full batch, so the result never depends on the buffer sizes.
+One round resolves ~96% of the rays with 32 columns, ~89% with 16 (hit, or
+nothing before range, grid edge or the terrain's highest point). The rest,
+whose window ended without a hit, are compacted into small buffers
+(``BATCH_SCHEDULE``: 14% of the batch for one round, 4% for one, then 1%
+until done) so the finishing loop runs over few rays; rays that overflow a
+buffer carry on in the next one and finally in the full batch, so the
+result never depends on the buffer sizes.
 ``raycast_heightfield_batch`` compacts across all environments (the fast
-path: 7.0 ms for 4096 x 16 x 32 rays on an H100 on 2026-12-14, 3.3x faster
-than the per-env cast under ``vmap`` and as fast as a naive 200-sample
-march, which gets 1.6% of hit/miss wrong; ``benchmarks/gpu_lidar.py``,
+path: 5.4 ms for 4096 x 16 x 32 rays on an H100 on 2026-12-14, 4.3x faster
+than the per-env cast under ``vmap`` (23.2 ms) and faster than a naive
+200-sample march (7.1 ms), which gets 1.6% of hit/miss wrong; ``benchmarks/gpu_lidar.py``,
 ``benchmarks/RESULTS.md``); the single-terrain ``raycast_heightfield``
 gives the same numbers under ``vmap`` but compacts per environment, whose
 share of leftovers varies far more. Heights are read
@@ -304,14 +306,22 @@ def transpose_terrains(grid: GridConfig, terrains: jax.Array) -> jax.Array:
 # Coarse blocks of the candidate search: 2**BLOCK_LEVEL cells a side (8 x 8
 # cells = 0.32 m on the default grid).
 BLOCK_LEVEL = 3
-# Cell columns tested exactly per round, from the first candidate block on.
+# Cell columns tested exactly per round, from the first candidate block on:
+# the per-env cast and the batched one. A shorter window leaves more rays
+# for later rounds (11% after round 1 with 16 columns, 4% with 32, on 4096
+# benchmark terrains) but each round is cheaper; over a whole batch, whose
+# leftovers are compacted, 16 columns won on an H100 (5.39 vs 6.41 ms for
+# 4096 x 16 x 32 rays in one call, same hits and distances; the sweep of
+# ``benchmarks/gpu_lidar.py``, ``benchmarks/RESULTS.md``, revision 8396f3b).
 WINDOW_COLUMNS = 32
+BATCH_WINDOW_COLUMNS = 16
 # Rays still unresolved after the first round continue in compacted buffers:
 # (share of the batch, rounds), the last entry looping until all are done.
-# Across a whole batch of environments ~4% of the rays are left after round
-# 1 and ~0.5% after round 3 (benchmark terrains); a single environment's
-# share varies much more (up to ~40%), hence larger per-environment buffers.
-BATCH_SCHEDULE = ((0.06, 2), (0.01, None))
+# Each buffer has headroom over what the rounds before it leave (batched,
+# 16-column window: ~11% after round 1, ~3% after round 2); a single
+# environment's share varies much more (up to ~40% with 32 columns), hence
+# larger per-environment buffers.
+BATCH_SCHEDULE = ((0.14, 1), (0.04, 1), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 # Round 1 of the batched cast runs the exact window only for rays whose
 # candidate search found a block (``first_window_rays``: 53% of the default
@@ -858,7 +868,8 @@ def raycast_heightfield(terrain: jax.Array, grid: GridConfig, origins: jax.Array
 def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
                                     directions: jax.Array, max_range: float = 10.0,
                                     pyramids: Optional[HeightPyramid] = None,
-                                    block_level: int = BLOCK_LEVEL, window: int = WINDOW_COLUMNS,
+                                    block_level: int = BLOCK_LEVEL,
+                                    window: int = BATCH_WINDOW_COLUMNS,
                                     schedule=BATCH_SCHEDULE,
                                     terrains_t: Optional[jax.Array] = None,
                                     first_share: Optional[float] = BATCH_FIRST_SHARE):
