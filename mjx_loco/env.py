@@ -1242,33 +1242,43 @@ class FreshTaskAutoReset(Wrapper):
   def _chunk_family(self, pool: TaskPool, chunk, sequential_index):
     return jnp.where(pool.sequential, sequential_index, jnp.asarray(self.chunk_family)[chunk])
 
+  def _refresh_chunks(self, pool: TaskPool, first, count, family_index) -> TaskPool:
+    """Regenerate ``count`` chunks from chunk ``first`` on (wrapping round).
+
+    The one place the terrain generators and ``prepare`` are traced: every
+    caller goes through this loop, whose trip count may be traced, so a
+    step's pool upkeep compiles one copy of them (two branches that each
+    called ``_refresh_chunk`` compiled two: most of the env step's compile
+    time)."""
+    def body(i, pool):
+      c = (first + i) % self.num_chunks
+      return self._refresh_chunk(pool, c, self._chunk_family(pool, c, family_index))
+
+    return jax.lax.fori_loop(0, count, body, pool)
+
   def _fill_pool(self, pool: TaskPool, batch_step) -> TaskPool:
     """Regenerate every chunk (the sequential family of ``batch_step``, or the table's)."""
     fi = self.sequential_index(pool, batch_step)
-
-    def body(c, pool):
-      return self._refresh_chunk(pool, c, self._chunk_family(pool, c, fi))
-
-    pool = jax.lax.fori_loop(0, self.num_chunks, body, pool)
+    pool = self._refresh_chunks(pool, 0, self.num_chunks, fi)
     return pool._replace(cursor=jnp.int32(0),
                          family_now=jnp.where(pool.sequential, fi, -1).astype(jnp.int32))
 
   def refresh_pool(self, pool: TaskPool, batch_step) -> TaskPool:
-    """One step's pool upkeep (a batch-level ``lax.switch``, so only the
-    branch taken runs): the whole pool when the sequential schedule has just
-    moved to a new family (once per family period), the next chunk every
-    ``pool_refresh_interval`` steps, else nothing."""
+    """One step's pool upkeep: the whole pool when the sequential schedule
+    has just moved to a new family (once per family period), the next chunk
+    every ``pool_refresh_interval`` steps, else nothing (a loop of zero
+    trips: only the chunks due are generated)."""
     fi = self.sequential_index(pool, batch_step)
-
-    def one_chunk(pool):
-      pool = self._refresh_chunk(pool, pool.cursor, self._chunk_family(pool, pool.cursor, fi))
-      return pool._replace(cursor=(pool.cursor + 1) % self.num_chunks)
-
     switched = pool.sequential & (fi != pool.family_now)
     due = jnp.asarray(batch_step) % self.refresh_interval == 0
-    branch = jnp.where(switched, 2, jnp.where(due, 1, 0))
-    return jax.lax.switch(branch, [lambda p: p, one_chunk,
-                                   lambda p: self._fill_pool(p, batch_step)], pool)
+    count = jnp.where(switched, self.num_chunks, jnp.where(due, 1, 0)).astype(jnp.int32)
+    first = jnp.where(switched, 0, pool.cursor).astype(jnp.int32)
+    pool = self._refresh_chunks(pool, first, count, fi)
+    cursor = jnp.where(switched, 0, jnp.where(due, (pool.cursor + 1) % self.num_chunks,
+                                              pool.cursor))
+    family_now = jnp.where(switched, jnp.where(pool.sequential, fi, -1), pool.family_now)
+    return pool._replace(cursor=cursor.astype(jnp.int32),
+                         family_now=family_now.astype(jnp.int32))
 
   def _empty_pool(self, key, num_envs: int) -> TaskPool:
     nav = self.nav
