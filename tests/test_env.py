@@ -422,6 +422,19 @@ def test_sequential_schedule_switches_family(nav, wrapped, started, step_fn, sta
     assert (pool_fam == expected).all(), (t, pool_fam)
 
 
+def test_pool_upkeep_traces_each_generator_once(wrapped, started, monkeypatch):
+  """The step's pool upkeep (a chunk, or the whole pool on a sequential
+  switch) holds one copy of each family's generator: a second copy doubled
+  the training step's compile time."""
+  traced = []
+  generate = terrain.sample_task_of_family
+  monkeypatch.setattr(terrain, "sample_task_of_family",
+                      lambda key, family, *a, **kw: (traced.append(family),
+                                                     generate(key, family, *a, **kw))[1])
+  jax.eval_shape(wrapped.refresh_pool, started.info["pool"], jnp.int32(1))
+  assert sorted(traced) == sorted(wrapped.active), traced
+
+
 # ----------------------------------------------------------------------------
 # NaN guard
 
