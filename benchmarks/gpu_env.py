@@ -22,7 +22,12 @@ calls, the variants interleaved (shared machines drift between runs).
 ``quick=True``: toy sizes on the ``tiny`` grid and physics with the paper
 preset's LiDAR, pool upkeep and reset capacity (a CPU smoke run). On its own::
 
-    python benchmarks/gpu_env.py [--quick] [--sizes 1024,8192] [--json out.json]
+    python benchmarks/gpu_env.py [--quick] [--sizes 1024,8192] [--variants plain,resets]
+        [--json out.json]
+
+A progress line (``kind: env_progress``) is printed after the reset and
+after each variant's compile, and ``--json`` is rewritten after every size,
+so a device command cut off by its time limit still shows how far it got.
 """
 
 from __future__ import annotations
@@ -66,8 +71,20 @@ def _time(fn, *args):
   return time.perf_counter() - t0, out
 
 
+VARIANTS = ("plain", "pool_only", "resets")
+
+
 def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
-            repeats: int = 3) -> dict:
+            repeats: int = 3, variants=VARIANTS, log=None) -> dict:
+  """One batch size. ``variants``: a subset of ``VARIANTS`` (each compiles
+  its own scan; on a GPU each takes minutes at the paper preset). ``log``:
+  called with a progress dict after the reset and after each compile, so a
+  command cut off by its time limit still tells how far it got."""
+  unknown = [v for v in variants if v not in VARIANTS]
+  if unknown or not variants:
+    raise ValueError(f"variants={list(variants)!r} is invalid: accepted is a non-empty subset "
+                     f"of {VARIANTS}")
+  log = log or (lambda d: None)
   peak_before = bench_util.peak_bytes()
   nav = E.NavEnv(cfg)
   fresh = E.wrap_for_training(nav, episode_length)
@@ -79,8 +96,9 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
                                   % episode_length))
   # 'never': no task ends by time (the per-task limits are far away).
   calm = state.replace(info=dict(state.info, steps=jnp.zeros((num_envs,), jnp.int32)))
-  variants = (("plain", fresh.env.step, calm), ("pool_only", never.step, calm),
-              ("resets", fresh.step, state))
+  variants = tuple(v for v in (("plain", fresh.env.step, calm), ("pool_only", never.step, calm),
+                               ("resets", fresh.step, state)) if v[0] in variants)
+  log(dict(num_envs=num_envs, reset_compile_plus_run_s=round(reset_s, 2)))
   physics = cfg.physics
   out = dict(num_envs=num_envs, policy_steps=steps, episode_length=episode_length,
              grid=f"{cfg.grid.nrow}x{cfg.grid.ncol}@{cfg.grid.cell}",
@@ -92,6 +110,7 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   for name, step, init in variants:
     fns[name] = _unroll(step, steps, nav.action_size)
     compile_s[name], _ = _time(fns[name], init, jax.random.PRNGKey(1))
+    log(dict(num_envs=num_envs, variant=name, compile_plus_first_run_s=round(compile_s[name], 2)))
   # Interleaved repeats, best of each: shared machines drift between runs.
   best, counts = {}, {}
   for r in range(repeats):
@@ -106,9 +125,11 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
                      physics_steps_per_s=round(env_sps * physics.action_repeat),
                      sim_seconds_per_s=round(env_sps * physics.control_dt, 1),
                      episodes_ended=counts[name][0], reset_rounds=counts[name][1])
-  plain = out["plain"]["run_s"]
-  out["pool_refresh_overhead"] = round(out["pool_only"]["run_s"] / plain - 1.0, 4)
-  out["auto_reset_overhead"] = round(out["resets"]["run_s"] / plain - 1.0, 4)
+  if "plain" in out:  # overheads over the plain step, where both were measured
+    plain = out["plain"]["run_s"]
+    for name, key in (("pool_only", "pool_refresh_overhead"), ("resets", "auto_reset_overhead")):
+      if name in out:
+        out[key] = round(out[name]["run_s"] / plain - 1.0, 4)
   peak = bench_util.peak_bytes()
   own = bench_util.own_peak(peak_before, peak)  # None: an earlier size set the process peak
   out["peak_bytes"] = peak
@@ -118,7 +139,7 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
 
 
 def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100,
-        repeats: int = 3) -> None:
+        repeats: int = 3, variants=VARIANTS, save=None) -> None:
   """Fill ``report`` (the gpu_suite section dict); see the module doc."""
   if quick:
     # The tiny grid and fast physics, with the paper preset's LiDAR, pool
@@ -137,15 +158,23 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
   rows = []
   for n in sizes:
     try:
-      rows.append(measure(cfg, n, steps, episode_length, repeats))
+      rows.append(measure(cfg, n, steps, episode_length, repeats, variants,
+                          log=lambda d: print(json.dumps(dict(kind="env_progress", **d)),
+                                              flush=True)))
+    except ValueError:
+      raise
     except Exception as e:  # e.g. out of memory at the largest size: record it
       rows.append(dict(num_envs=n, error=f"{type(e).__name__}: {str(e)[:500]}"))
     print(json.dumps(dict(kind="env", **rows[-1])), flush=True)
-  report["rows"] = rows
-  ok = [r for r in rows if "error" not in r]
-  if ok:
-    report["auto_reset_overhead_max"] = max(r["auto_reset_overhead"] for r in ok)
-    report["env_steps_per_s_max"] = max(r["resets"]["env_steps_per_s"] for r in ok)
+    report["rows"] = rows
+    ok = [r for r in rows if "error" not in r]
+    overheads = [r["auto_reset_overhead"] for r in ok if "auto_reset_overhead" in r]
+    if overheads:
+      report["auto_reset_overhead_max"] = max(overheads)
+    if ok and "resets" in ok[0]:
+      report["env_steps_per_s_max"] = max(r["resets"]["env_steps_per_s"] for r in ok)
+    if save is not None:  # after every size: a cut-off command keeps what it measured
+      save()
 
 
 def main(argv=None):
@@ -157,11 +186,16 @@ def main(argv=None):
   p.add_argument("--episode-length", type=int, default=100,
                  help="episode cap of the 'resets' variant (resets per step = envs / this)")
   p.add_argument("--repeats", type=int, default=3, help="timed calls per variant (best kept)")
-  p.add_argument("--json", default=None, help="write the report here")
+  p.add_argument("--variants", default=",".join(VARIANTS),
+                 help=f"comma-separated subset of {','.join(VARIANTS)}: plain is the env step "
+                      "alone, pool_only adds the task pool's upkeep, resets the fresh-task "
+                      "auto-reset too (each variant compiles on its own)")
+  p.add_argument("--json", default=None, help="write the report here (after every size)")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else None
   report = {}
-  run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats)
+  run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats,
+      tuple(args.variants.split(",")), save=lambda: bench_util.write_report(report, args.json))
   bench_util.write_report(report, args.json)
   return report
 

@@ -32,3 +32,13 @@ def test_sizes_reach_the_env_section(monkeypatch):
   gpu_suite.main(["--quick", "--sections", "env", "--sizes", "3,5"])
   gpu_suite.main(["--quick", "--sections", "env"])
   assert seen == [[3, 5], None]
+
+
+def test_gpu_env_rejects_unknown_variants():
+  import pytest
+  import gpu_env
+  from mjx_loco import env as E
+  with pytest.raises(ValueError, match="variants"):
+    gpu_env.measure(E.env_preset("tiny"), 2, 1, 10, variants=("plain", "fast"))
+  with pytest.raises(ValueError, match="variants"):
+    gpu_env.measure(E.env_preset("tiny"), 2, 1, 10, variants=())
