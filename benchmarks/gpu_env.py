@@ -74,16 +74,19 @@ def _time(fn, *args):
 VARIANTS = ("plain", "pool_only", "resets")
 
 
+def _check_variants(variants) -> None:
+  if not variants or any(v not in VARIANTS for v in variants):
+    raise ValueError(f"variants={list(variants)!r} is invalid: accepted is a non-empty subset "
+                     f"of {VARIANTS}")
+
+
 def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
             repeats: int = 3, variants=VARIANTS, log=None) -> dict:
   """One batch size. ``variants``: a subset of ``VARIANTS`` (each compiles
   its own scan; on a GPU each takes minutes at the paper preset). ``log``:
   called with a progress dict after the reset and after each compile, so a
   command cut off by its time limit still tells how far it got."""
-  unknown = [v for v in variants if v not in VARIANTS]
-  if unknown or not variants:
-    raise ValueError(f"variants={list(variants)!r} is invalid: accepted is a non-empty subset "
-                     f"of {VARIANTS}")
+  _check_variants(variants)
   log = log or (lambda d: None)
   peak_before = bench_util.peak_bytes()
   nav = E.NavEnv(cfg)
@@ -153,6 +156,7 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
     cfg = E.env_preset("paper")
     sizes = sizes or [1024, 4096, 8192, 16384]
     steps = steps or 20
+  _check_variants(variants)  # before the loop, whose errors are recorded per size
   report["device"] = str(jax.devices()[0])
   report["preset"] = "tiny grid/physics, paper lidar/pool" if quick else "paper"
   rows = []
@@ -161,8 +165,6 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
       rows.append(measure(cfg, n, steps, episode_length, repeats, variants,
                           log=lambda d: print(json.dumps(dict(kind="env_progress", **d)),
                                               flush=True)))
-    except ValueError:
-      raise
     except Exception as e:  # e.g. out of memory at the largest size: record it
       rows.append(dict(num_envs=n, error=f"{type(e).__name__}: {str(e)[:500]}"))
     print(json.dumps(dict(kind="env", **rows[-1])), flush=True)

@@ -317,10 +317,12 @@ WINDOW_COLUMNS = 32
 BATCH_WINDOW_COLUMNS = 16
 # Rays still unresolved after the first round continue in compacted buffers:
 # (share of the batch, rounds), the last entry looping until all are done.
-# Each buffer has headroom over what the rounds before it leave (batched,
-# 16-column window: ~11% after round 1, ~3% after round 2); a single
-# environment's share varies much more (up to ~40% with 32 columns), hence
-# larger per-environment buffers.
+# The first buffer has headroom over what round 1 leaves (batched, 16-column
+# window: 11.2% on 4096 benchmark terrains, the sweep's continued_fraction);
+# the later ones are smaller because each round resolves most of what is
+# left (their fill is not measured: an overflow costs time, never accuracy).
+# A single environment's share varies much more (up to ~40% with 32
+# columns), hence larger per-environment buffers.
 BATCH_SCHEDULE = ((0.14, 1), (0.04, 1), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 # Round 1 of the batched cast runs the exact window only for rays whose

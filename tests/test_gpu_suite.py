@@ -4,6 +4,8 @@ import json
 import os
 import sys
 
+import pytest
+
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), "benchmarks"))
 
 import gpu_suite  # noqa: E402
@@ -35,10 +37,17 @@ def test_sizes_reach_the_env_section(monkeypatch):
 
 
 def test_gpu_env_rejects_unknown_variants():
-  import pytest
   import gpu_env
   from mjx_loco import env as E
   with pytest.raises(ValueError, match="variants"):
     gpu_env.measure(E.env_preset("tiny"), 2, 1, 10, variants=("plain", "fast"))
   with pytest.raises(ValueError, match="variants"):
     gpu_env.measure(E.env_preset("tiny"), 2, 1, 10, variants=())
+  with pytest.raises(ValueError, match="variants"):  # run: before any size is tried
+    gpu_env.run({}, True, sizes=[2], variants=("resets", "fast"))
+
+
+def test_compile_time_rejects_unknown_pieces():
+  import compile_time
+  with pytest.raises(ValueError, match="pieces"):
+    compile_time.measure("tiny", 2, pieces=("reset", "train"))

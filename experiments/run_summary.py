@@ -1,0 +1,67 @@
+"""Summary of a training run's ``metrics.jsonl`` (what RESULTS.md quotes).
+
+    python experiments/run_summary.py RUN_DIR [--window 30]
+
+Prints one JSON object: iterations and env steps; when the first iteration
+(compiling) ended in the loop's clock and what it reported as compile time
+(setup and reset included); training env steps/s per iteration (median,
+min, max over iterations 2 on) and over the loop after the first iteration
+(logging and checkpoints included); and episode-weighted tcr, fall and
+success rates of the training episodes over the first and the last
+``--window`` iterations. Pure reading: no JAX, no device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+from typing import Optional, Sequence
+
+
+def _weighted(lines, key):
+  with_eps = [l for l in lines if l.get("episodes") and l.get(key) is not None]
+  n = sum(l["episodes"] for l in with_eps)
+  return round(sum(l[key] * l["episodes"] for l in with_eps) / n, 4) if n else None
+
+
+def summarize(lines: Sequence[dict], window: int = 30) -> dict:
+  if not lines:
+    raise ValueError("lines=[] is invalid: accepted is a metrics.jsonl with at least one line")
+  if not (isinstance(window, int) and window >= 1):
+    raise ValueError(f"window={window!r} is invalid: accepted range is [1, inf)")
+  first, last = lines[0], lines[-1]
+  rates = [l["steps_per_s"] for l in lines[1:]]
+  out = dict(iterations=last["iteration"], env_steps=last["env_steps"], loop_wall_s=last["wall_s"],
+             first_iteration_wall_s=first["wall_s"],
+             first_iteration_includes_compile_s=first.get("first_iteration_includes_compile_s"))
+  if rates:
+    out.update(steps_per_s_median=round(statistics.median(rates), 1), steps_per_s_min=min(rates),
+               steps_per_s_max=max(rates),
+               steps_per_s_after_first=round((last["env_steps"] - first["env_steps"])
+                                             / (last["wall_s"] - first["wall_s"]), 1))
+  for name, part in (("first", lines[:window]), ("last", lines[-window:])):
+    out[f"{name}_{window}"] = {k: _weighted(part, f"episode/{k}") for k in ("tcr", "fall", "success")}
+    out[f"{name}_{window}"]["episodes"] = sum(l.get("episodes") or 0 for l in part)
+  return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> dict:
+  p = argparse.ArgumentParser(prog="python experiments/run_summary.py", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("run_dir", help="a training run's output directory (mjx_loco.train --out DIR)")
+  p.add_argument("--window", type=int, default=30, help="iterations averaged at each end")
+  args = p.parse_args(argv)
+  path = os.path.join(args.run_dir, "metrics.jsonl")
+  if not os.path.exists(path):
+    raise ValueError(f"run_dir={args.run_dir!r} is invalid: it holds no metrics.jsonl")
+  with open(path) as f:
+    lines = [json.loads(l) for l in f if l.strip()]
+  out = summarize(lines, args.window)
+  print(json.dumps(out, indent=1))
+  return out
+
+
+if __name__ == "__main__":
+  main()
