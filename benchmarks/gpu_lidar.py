@@ -189,8 +189,13 @@ def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
               per_env_max=float(want.mean(axis=1).max()), first_share=lidar.BATCH_FIRST_SHARE)
 
 
-def run(report: dict, quick: bool) -> None:
-  """Fill ``report`` with LiDAR timings (seconds, rays/s, round counts)."""
+def run(report: dict, quick: bool, light: bool = False) -> None:
+  """Fill ``report`` with LiDAR timings (seconds, rays/s, round counts).
+
+  ``light``: only what issue 5's share needs (the default pattern's batched
+  cast, the full scan on every policy step and at the default refresh): no
+  16 x 64 pattern, per-env cast, naive march, window shares or tuning sweep,
+  each of which compiles on its own (minutes of device time in all)."""
   num_envs = 8 if quick else 4096
   grid = GridConfig(size_x=4.0, size_y=4.0) if quick else GridConfig()
   repeats = 2 if quick else 10
@@ -202,7 +207,7 @@ def run(report: dict, quick: bool) -> None:
                 pattern=[cfg.channels, cfg.azimuths], max_range=cfg.max_range,
                 block_level=lidar.BLOCK_LEVEL, window_columns=lidar.BATCH_WINDOW_COLUMNS,
                 batch_schedule=str(lidar.BATCH_SCHEDULE), first_share=lidar.BATCH_FIRST_SHARE,
-                refresh_interval=cfg.refresh_interval)
+                refresh_interval=cfg.refresh_interval, light=light)
 
   build = jax.vmap(lambda h: lidar.build_pyramid(grid, h))
   c_s, t_s, pyramids = _time(build, hfield, repeats=repeats)
@@ -215,7 +220,7 @@ def run(report: dict, quick: bool) -> None:
     return jax.vmap(lambda h, p, oo, dd: lidar.raycast_heightfield_stats(
         h, grid, oo, dd, cfg.max_range, p))(data, pyr, o, d)
 
-  for azimuths in ((cfg.azimuths,) if quick else (cfg.azimuths, 64)):
+  for azimuths in ((cfg.azimuths,) if quick or light else (cfg.azimuths, 64)):
     pat = lidar.LidarConfig(azimuths=azimuths)
     origins, dirs = sensor_poses(pat, grid, heights, jax.random.PRNGKey(1))
     rays = num_envs * pat.num_rays
@@ -228,6 +233,8 @@ def run(report: dict, quick: bool) -> None:
     report[f"scan_{tag}_hit_fraction"] = float(np.isfinite(np.asarray(dist)).mean())
     report[f"scan_{tag}_rounds_max"] = int(rounds.max())
     report[f"scan_{tag}_continued_fraction"] = float((rounds > 1).mean())
+    if light:
+      continue
 
     def with_build(data, o, d):
       return lidar.raycast_heightfield_batch(data, grid, o, d, cfg.max_range)
@@ -275,6 +282,8 @@ def run(report: dict, quick: bool) -> None:
 
   _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
   report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
+  if light:
+    return
 
   report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
 
@@ -309,6 +318,8 @@ def main():
   parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   parser.add_argument("--quick", action="store_true", help="toy size (CPU smoke run)")
   parser.add_argument("--json", default="", help="also write the report to this JSON file")
+  parser.add_argument("--light", action="store_true",
+                      help="only the default pattern's cast and per-policy-step scan costs")
   parser.add_argument("--window-fractions", type=int, default=0, metavar="ENVS",
                       help="only report round 1's window share for ENVS envs on the default "
                            "grid (no timing; runs on CPU)")
@@ -319,7 +330,7 @@ def main():
     _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)
     report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
   else:
-    run(report, args.quick)
+    run(report, args.quick, light=args.light)
   text = json.dumps(report, indent=1, sort_keys=True)
   print(text)
   if args.json:

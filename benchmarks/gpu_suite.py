@@ -207,6 +207,11 @@ def main(argv=None):
   p.add_argument("--physics", default=None,
                  help="physics rows to run (paper,fast,paper+unfused_toes,paper+shin_collision,"
                       "matched_playground_dt); default all")
+  p.add_argument("--lidar-light", action="store_true",
+                 help="lidar section: only the default pattern's cast and per-policy-step "
+                      "scan costs (no tuning sweep or comparison casts)")
+  p.add_argument("--env-variants", default=None,
+                 help="env section: comma-separated subset of plain,pool_only,resets")
   p.add_argument("--out", default=None, help="write the JSON report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
@@ -229,12 +234,13 @@ def main(argv=None):
     run_optional(report, args.quick, "gpu_terrain", "terrain")
     save()
   if "lidar" in sections:
-    run_optional(report, args.quick, "gpu_lidar", "lidar")
+    run_optional(report, args.quick, "gpu_lidar", "lidar", light=args.lidar_light)
     save()
   if "env" in sections:
     # the env section sweeps --sizes when given (its own default otherwise)
+    env_kwargs = {"variants": args.env_variants.split(",")} if args.env_variants else {}
     run_optional(report, args.quick, "gpu_env", "env",
-                 sizes=sizes if args.sizes else None)
+                 sizes=sizes if args.sizes else None, **env_kwargs)
     save()
   if "train" in sections:
     run_optional(report, args.quick, "gpu_train", "train")

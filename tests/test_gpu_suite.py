@@ -51,3 +51,33 @@ def test_compile_time_rejects_unknown_pieces():
   import compile_time
   with pytest.raises(ValueError, match="pieces"):
     compile_time.measure("tiny", 2, pieces=("reset", "train"))
+
+
+def test_section_flags_reach_lidar_and_env(monkeypatch):
+  """``--lidar-light`` and ``--env-variants`` reach their sections' ``run``."""
+  import types
+  seen = {}
+  fake_lidar = types.ModuleType("gpu_lidar")
+  fake_lidar.run = lambda report, quick, light=False: seen.setdefault("light", []).append(light)
+  fake_env = types.ModuleType("gpu_env")
+  fake_env.run = lambda report, quick, sizes=None, **kw: seen.setdefault("env", []).append(kw)
+  monkeypatch.setitem(sys.modules, "gpu_lidar", fake_lidar)
+  monkeypatch.setitem(sys.modules, "gpu_env", fake_env)
+  gpu_suite.main(["--quick", "--sections", "lidar,env", "--lidar-light",
+                  "--env-variants", "plain,resets"])
+  gpu_suite.main(["--quick", "--sections", "lidar,env"])
+  assert seen == {"light": [True, False], "env": [{"variants": ["plain", "resets"]}, {}]}
+
+
+def test_gpu_lidar_light_measures_only_the_share():
+  """The light LiDAR section times the default cast and the per-policy-step
+  scan (every step and at the default refresh), and nothing else."""
+  import gpu_lidar
+  report = {}
+  gpu_lidar.run(report, True, light=True)
+  assert report["light"] is True
+  for k in ("scan_16x32_s", "scan_per_policy_step_every_step_s",
+            "scan_per_policy_step_default_refresh_s"):
+    assert report[k] > 0
+  for k in ("tuning", "round1_window_fraction", "scan_16x32_vmapped_per_env_s"):
+    assert k not in report
