@@ -46,6 +46,8 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
   ``run_dir``: a trained run (its env, policy and evaluation tasks);
   ``preset``: no run, the open-loop TG alone on that preset's tasks.
   """
+  import time
+
   import jax
   from mjx_loco import env as nav_env
   from mjx_loco import robot, rollout, train
@@ -64,6 +66,7 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
     env = own_env if (own and own_env is not None) else nav_env.NavEnv(
         dataclasses.replace(cfg.env, physics=phys))
     row = {"physics": dataclasses.asdict(phys), "own": own}
+    t0 = time.perf_counter()
     if run is not None:
       row["policy"] = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
                                        deterministic=True, max_steps=max_steps,
@@ -72,6 +75,8 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
       tg, tg_params = rollout.open_loop_policy(env)
       row["open_loop_tg"] = rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
                                              max_steps=max_steps, verbose=False).table
+    # compile included: what a device command must budget for this row
+    row["wall_s"] = round(time.perf_counter() - t0, 1)
     out[name] = row
   return out
 

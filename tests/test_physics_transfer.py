@@ -42,6 +42,7 @@ def test_two_rates_in_one_report(tmp_path):
   assert rows["fast"]["physics"]["physics_dt"] == 0.002
   assert rows["paper"]["physics"]["physics_dt"] == 0.001
   assert rows["paper"]["physics"]["action_repeat"] == 10
+  assert rows["fast"]["wall_s"] > 0 and rows["paper"]["wall_s"] > 0
   for r in rows.values():
     assert r["policy"]["all"]["n"] == 2 and "open_loop_tg" not in r
     assert np.isfinite(r["policy"]["all"]["tcr_mean"])
