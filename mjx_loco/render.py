@@ -15,7 +15,8 @@ held-out scene (``--scene``, ``mjx_loco.scenes.SCENES``, in the evaluation
 model variant: dynamic_env's people walk) or a training-family task
 (``--family``, ``mjx_loco.terrain.FAMILIES``; default: the run's first
 training family), until it ends (success, fall, out of bounds, time limit) or
-``--seconds`` have passed. The frames are rendered on the host: the
+``--seconds`` have passed, at the run's evaluation physics (``Run.eval_env``:
+the paper's 1 kHz for a run trained at ``--physics fast``). The frames are rendered on the host: the
 episode's heightfield is uploaded to the renderer (``mjr_uploadHField``),
 qpos and the people's mocap poses are set per frame, a camera tracks the
 robot and a red sphere on a pole marks the target. One frame every 1/fps s
@@ -448,9 +449,11 @@ def render_policy(run_dir: str, out: Optional[str] = None, strip: Optional[str] 
                    strip_frames)
   from mjx_loco import train
   run, params = train.load_policy(run_dir) if loaded is None else loaded
-  env = run.env
+  # The run's evaluation env: its evaluation physics (1 kHz for a run trained
+  # at ``--physics fast``), as ``evaluate`` sees the policy.
+  env = run.eval_env
   if scene is not None:
-    # People and obstacle bodies: the evaluation model variant of the run's env.
+    # People and obstacle bodies: the evaluation model variant of that env.
     env = eval_env(run)
   tasks, label, note = episode_task(env, scene, family, seed)
   if note and verbose:
@@ -464,10 +467,11 @@ def render_policy(run_dir: str, out: Optional[str] = None, strip: Optional[str] 
   info = dict(label=label, frames=len(frames), steps=episode["steps"],
               seconds=episode["steps"] * episode["dt"], outcome=outcome(episode),
               tcr=episode["metrics"].get("tcr"), out=out, strip=strip, note=note,
-              shape=frames.shape)
+              shape=frames.shape, physics_hz=round(1.0 / env.config.physics.physics_dt))
   if verbose:
     wrote = " and ".join(p for p in (out, strip) if p)
-    print(f"{label}: {info['steps']} policy steps ({info['seconds']:.2f} s, {info['outcome']}), "
+    print(f"{label}: {info['steps']} policy steps ({info['seconds']:.2f} s, {info['outcome']}) "
+          f"at {info['physics_hz']} Hz physics, "
           f"{len(frames)} frames {width}x{height} at {fps} fps; wrote {wrote}")
   return info
 
@@ -476,9 +480,10 @@ _EVAL_ENVS: dict = {}
 
 
 def eval_env(run):
-  """The run's environment in the evaluation model variant (one per config)."""
+  """The run's evaluation environment (``Run.eval_env``: its evaluation
+  physics) in the evaluation model variant (one per config)."""
   from mjx_loco.env import NavEnv
-  cfg = dataclasses.replace(run.cfg.env, model_variant="eval")
+  cfg = dataclasses.replace(run.eval_env.config, model_variant="eval")
   if cfg not in _EVAL_ENVS:
     _EVAL_ENVS[cfg] = NavEnv(cfg)
   return _EVAL_ENVS[cfg]

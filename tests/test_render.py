@@ -9,6 +9,7 @@ Skipped only where no offscreen GL exists (as the still-image test does).
 GIF (Pillow) and checks that .mp4 is refused with a clear error.
 """
 
+import copy
 import math
 import os
 
@@ -154,3 +155,19 @@ def test_help_documents_every_flag(capsys):
   for flag in ("RUN_DIR", "OUT", "--scene", "--family", "--seconds", "--fps", "--width",
                "--height", "--seed", "--strip", "--strip-frames", "--still"):
     assert flag in out
+
+
+def test_rollouts_use_the_runs_evaluation_physics(loaded):
+  """A run trained at one physics and evaluated at another is rendered at
+  the evaluation physics, as ``evaluate`` sees it (scenes and families)."""
+  import dataclasses
+  from mjx_loco import robot
+  run = loaded[0]
+  env = render.eval_env(run)
+  assert env.config.physics == run.eval_env.config.physics and env.config.model_variant == "eval"
+  other = "paper" if run.cfg.env.physics != robot.physics_preset("paper") else "fast"
+  twin = copy.copy(run)
+  twin.cfg = dataclasses.replace(run.cfg, eval_physics=other)
+  twin.__dict__.pop("eval_env", None)
+  assert render.eval_env(twin).config.physics == robot.physics_preset(other)
+  assert render.eval_env(twin).config.model_variant == "eval"
