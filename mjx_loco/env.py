@@ -1419,6 +1419,38 @@ class FreshTaskAutoReset(Wrapper):
     parts = jax.tree_util.tree_map(lambda x: jnp.zeros((0,), x.dtype), self.terrain_parts(state))
     return self.with_terrain_parts(state, parts)
 
+  # What the next ``mjx.step`` reads of an environment's ``mjx.Data``: the
+  # state and inputs. Everything else (kinematics, contacts, constraint rows,
+  # forces, sensors, qacc) is an output that ``mjx.step``'s forward pass
+  # recomputes from these before anything reads it: the env step reads the
+  # Data only through ``robot.physics_step`` (PD from qpos/qvel, then
+  # ``mjx.step``) before the physics, and the observation of the stored state
+  # lives in ``State.obs``. 680 of a Data's 21,976 bytes per env on the paper
+  # preset: the env state a checkpoint holds at 4096 envs falls from 121.4 to
+  # 34.1 MB raw (``python benchmarks/checkpoint_size.py``).
+  PHYSICS_STATE_FIELDS = ("time", "qpos", "qvel", "act", "history", "qacc_warmstart",
+                          "plugin_state", "ctrl", "qfrc_applied", "xfrc_applied", "eq_active",
+                          "mocap_pos", "mocap_quat", "userdata")
+
+  def strip_physics_outputs(self, state: State) -> State:
+    """``state`` with every per-env ``mjx.Data`` field outside
+    ``PHYSICS_STATE_FIELDS`` emptied (zero-size leaves): what a checkpoint
+    stores. ``with_physics_outputs`` fills them back from any state of the
+    same shapes; the next step recomputes them, so stepping on gives the
+    same numbers as stepping the unstripped state."""
+    data = state.pipeline_state
+    keep = {f: getattr(data, f) for f in self.PHYSICS_STATE_FIELDS if hasattr(data, f)}
+    empty = jax.tree_util.tree_map(lambda x: jnp.zeros((0,), x.dtype), data)
+    return state.replace(pipeline_state=empty.replace(**keep))
+
+  def with_physics_outputs(self, stripped: State, template: State) -> State:
+    """``stripped`` (from ``strip_physics_outputs``) with the emptied Data
+    fields taken from ``template`` (placeholders of the right shapes: the
+    next ``mjx.step`` overwrites them before they are read)."""
+    data = stripped.pipeline_state
+    keep = {f: getattr(data, f) for f in self.PHYSICS_STATE_FIELDS if hasattr(data, f)}
+    return stripped.replace(pipeline_state=template.pipeline_state.replace(**keep))
+
   def regenerate(self, task: TaskState):
     """(hfield data, LiDAR pyramid) of a batch of tasks, regenerated from
     (key, family, difficulty) exactly as the pool made them; chunks of

@@ -307,12 +307,19 @@ def cached_run(cfg: TrainConfig) -> Run:
 
 def _checkpoint_tree(run: "Run", state, env_state):
   """What a checkpoint holds: the training state and the env state without
-  its terrains (GBs at thousands of envs), which regenerate from task keys."""
-  return {"train": state, "env": run.train_env.strip_terrains(env_state)}
+  its terrains (GBs at thousands of envs), which regenerate from task keys,
+  and without the per-env physics outputs (``FreshTaskAutoReset.
+  strip_physics_outputs``: the next step recomputes them). At 4096 envs of
+  the paper preset: 121.4 MB raw without the terrains, 34.1 MB without the
+  physics outputs too (``python benchmarks/checkpoint_size.py``)."""
+  wrapper = run.train_env
+  return {"train": state, "env": wrapper.strip_physics_outputs(wrapper.strip_terrains(env_state))}
 
 
 def _restore_env_state(run: "Run", stripped, template):
-  """The env state of a checkpoint with its terrains regenerated (per device)."""
+  """The env state of a checkpoint with its terrains regenerated (per device)
+  and its physics outputs' placeholders taken from ``template``."""
+  stripped = run.train_env.with_physics_outputs(stripped, template)
   full = run.train_env.with_terrain_parts(stripped, run.train_env.terrain_parts(template))
   return jax.pmap(run.train_env.restore_terrains, axis_name=ppo.AXIS)(full)
 

@@ -81,3 +81,12 @@ def test_gpu_lidar_light_measures_only_the_share():
     assert report[k] > 0
   for k in ("tuning", "round1_window_fraction", "scan_16x32_vmapped_per_env_s"):
     assert k not in report
+
+
+def test_checkpoint_size_counts_the_stripped_state():
+  import checkpoint_size
+  out = checkpoint_size.main(["--preset", "tiny", "--envs", "3"])
+  assert out["full_bytes"] > out["terrains_stripped_bytes"] > out["stored_bytes"] > 0
+  assert out["stored_per_env_data_bytes"] < 0.1 * out["terrains_stripped_per_env_data_bytes"]
+  with pytest.raises(ValueError, match="num_envs"):
+    checkpoint_size.measure("tiny", 0)

@@ -90,6 +90,39 @@ def test_terrains_change_per_env_as_episodes_end():
       np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6, err_msg=name)
 
 
+def test_checkpoint_keeps_only_the_physics_state_of_each_env():
+  """The env state a checkpoint holds keeps, of each env's mjx.Data, only
+  what the next mjx.step reads; restored, the rest comes from the template
+  (the run's fresh state) and the state fields are the saved ones. That
+  stepping on from such a state gives the uninterrupted run's numbers is
+  test_killed_and_resumed_run_matches_uninterrupted."""
+  import dataclasses as dc
+  run = train.cached_run(CFG)
+  state, env_state = run.trainer.init(CFG.seed)
+  template = env_state
+  state, env_state, _ = run.trainer.iteration(state, run.trainer.init(CFG.seed)[1])
+  wrapper = run.train_env
+  kept = set(wrapper.PHYSICS_STATE_FIELDS)
+  data = train._checkpoint_tree(run, state, env_state)["env"].pipeline_state
+  full = env_state.pipeline_state
+  for f in dc.fields(data):
+    sizes = [np.size(x) for x in jax.tree_util.tree_leaves(getattr(data, f.name))]
+    if f.name in kept:
+      assert sizes == [np.size(x) for x in jax.tree_util.tree_leaves(getattr(full, f.name))]
+    else:
+      assert all(n == 0 for n in sizes), f.name
+  stored = sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(data))
+  whole = sum(np.asarray(x).nbytes for x in jax.tree_util.tree_leaves(full))
+  assert stored < 0.1 * whole, (stored, whole)
+  stripped = train._checkpoint_tree(run, state, env_state)["env"]
+  back = train._restore_env_state(run, stripped, template).pipeline_state
+  for f in kept & {f.name for f in dc.fields(data)}:
+    for x, y in zip(jax.tree_util.tree_leaves(getattr(back, f)),
+                    jax.tree_util.tree_leaves(getattr(full, f))):
+      np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=f)
+  assert jax.tree_util.tree_structure(back) == jax.tree_util.tree_structure(full)
+
+
 def test_checkpoint_loads_into_the_rollout_api(full_run):
   out, summary = full_run
   # the end of training exports the policy alone (normaliser + policy
