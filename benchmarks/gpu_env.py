@@ -74,7 +74,7 @@ def _time(fn, *args):
 VARIANTS = ("plain", "pool_only", "resets")
 
 
-def _check_variants(variants) -> None:
+def check_variants(variants) -> None:
   if not variants or any(v not in VARIANTS for v in variants):
     raise ValueError(f"variants={list(variants)!r} is invalid: accepted is a non-empty subset "
                      f"of {VARIANTS}")
@@ -86,7 +86,7 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   its own scan; on a GPU each takes minutes at the paper preset). ``log``:
   called with a progress dict after the reset and after each compile, so a
   command cut off by its time limit still tells how far it got."""
-  _check_variants(variants)
+  check_variants(variants)
   log = log or (lambda d: None)
   peak_before = bench_util.peak_bytes()
   nav = E.NavEnv(cfg)
@@ -156,7 +156,7 @@ def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int =
     cfg = E.env_preset("paper")
     sizes = sizes or [1024, 4096, 8192, 16384]
     steps = steps or 20
-  _check_variants(variants)  # before the loop, whose errors are recorded per size
+  check_variants(variants)  # before the loop, whose errors are recorded per size
   report["device"] = str(jax.devices()[0])
   report["preset"] = "tiny grid/physics, paper lidar/pool" if quick else "paper"
   rows = []

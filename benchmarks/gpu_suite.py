@@ -217,6 +217,10 @@ def main(argv=None):
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
       [2, 4] if args.quick else [1024, 4096, 8192, 16384])
   sections = args.sections.split(",")
+  env_variants = tuple(args.env_variants.split(",")) if args.env_variants else None
+  if env_variants is not None and "env" in sections:
+    import gpu_env  # bad variants fail here, before any section compiles
+    gpu_env.check_variants(env_variants)
   report = dict(device=str(jax.devices()[0]), jax=jax.__version__,
                 date=time.strftime("%Y-%m-%d %H:%M:%S"), quick=args.quick, sizes=sizes,
                 git=_git_rev(), command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
@@ -238,7 +242,7 @@ def main(argv=None):
     save()
   if "env" in sections:
     # the env section sweeps --sizes when given (its own default otherwise)
-    env_kwargs = {"variants": args.env_variants.split(",")} if args.env_variants else {}
+    env_kwargs = {"variants": list(env_variants)} if env_variants else {}
     run_optional(report, args.quick, "gpu_env", "env",
                  sizes=sizes if args.sizes else None, **env_kwargs)
     save()

@@ -5,8 +5,8 @@ normaliser, optimiser state, env-step counter, RNG key; device 0's copy of
 the replicated state), the environment state (per-device shards, with the
 bulky per-environment terrain arrays removed: they are regenerated from each
 environment's task key on restore; and each environment's mjx.Data reduced to
-its state and inputs: the next physics step recomputes the rest), and a JSON-able ``meta`` dict (config,
-iteration, device count). ``latest_step`` finds the newest complete one.
+its state and inputs: the next physics step recomputes the rest), and a
+JSON-able ``meta`` dict (config, iteration, device count). ``latest_step`` finds the newest complete one.
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ model variant: dynamic_env's people walk) or a training-family task
 (``--family``, ``mjx_loco.terrain.FAMILIES``; default: the run's first
 training family), until it ends (success, fall, out of bounds, time limit) or
 ``--seconds`` have passed, at the run's evaluation physics (``Run.eval_env``:
-the paper's 1 kHz for a run trained at ``--physics fast``). The frames are rendered on the host: the
-episode's heightfield is uploaded to the renderer (``mjr_uploadHField``),
+the paper's 1 kHz for a run trained at ``--physics fast``). The frames are
+rendered on the host: the episode's heightfield is uploaded to the renderer (``mjr_uploadHField``),
 qpos and the people's mocap poses are set per frame, a camera tracks the
 robot and a red sphere on a pole marks the target. One frame every 1/fps s
 from t = 0 to the episode's end, both included.
@@ -449,12 +449,7 @@ def render_policy(run_dir: str, out: Optional[str] = None, strip: Optional[str] 
                    strip_frames)
   from mjx_loco import train
   run, params = train.load_policy(run_dir) if loaded is None else loaded
-  # The run's evaluation env: its evaluation physics (1 kHz for a run trained
-  # at ``--physics fast``), as ``evaluate`` sees the policy.
-  env = run.eval_env
-  if scene is not None:
-    # People and obstacle bodies: the evaluation model variant of that env.
-    env = eval_env(run)
+  env = rollout_env(run, scene)
   tasks, label, note = episode_task(env, scene, family, seed)
   if note and verbose:
     print(note)
@@ -477,6 +472,14 @@ def render_policy(run_dir: str, out: Optional[str] = None, strip: Optional[str] 
 
 
 _EVAL_ENVS: dict = {}
+
+
+def rollout_env(run, scene: Optional[str] = None):
+  """The env a video's episode runs in: the run's evaluation env (its
+  evaluation physics: 1 kHz for a run trained at ``--physics fast``, as
+  ``evaluate`` sees the policy); for a scene, that env in the evaluation
+  model variant (people and obstacle bodies)."""
+  return run.eval_env if scene is None else eval_env(run)
 
 
 def eval_env(run):

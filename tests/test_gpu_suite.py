@@ -61,12 +61,25 @@ def test_section_flags_reach_lidar_and_env(monkeypatch):
   fake_lidar.run = lambda report, quick, light=False: seen.setdefault("light", []).append(light)
   fake_env = types.ModuleType("gpu_env")
   fake_env.run = lambda report, quick, sizes=None, **kw: seen.setdefault("env", []).append(kw)
+  import gpu_env
+  fake_env.check_variants = gpu_env.check_variants
   monkeypatch.setitem(sys.modules, "gpu_lidar", fake_lidar)
   monkeypatch.setitem(sys.modules, "gpu_env", fake_env)
   gpu_suite.main(["--quick", "--sections", "lidar,env", "--lidar-light",
                   "--env-variants", "plain,resets"])
   gpu_suite.main(["--quick", "--sections", "lidar,env"])
   assert seen == {"light": [True, False], "env": [{"variants": ["plain", "resets"]}, {}]}
+
+
+def test_bad_env_variants_fail_before_any_section(monkeypatch):
+  import types
+  ran = []
+  fake = types.ModuleType("gpu_lidar")
+  fake.run = lambda report, quick, light=False: ran.append("lidar")
+  monkeypatch.setitem(sys.modules, "gpu_lidar", fake)
+  with pytest.raises(ValueError, match="variants"):
+    gpu_suite.main(["--quick", "--sections", "lidar,env", "--env-variants", "plain,fast"])
+  assert ran == []
 
 
 def test_gpu_lidar_light_measures_only_the_share():

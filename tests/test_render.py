@@ -171,3 +171,7 @@ def test_rollouts_use_the_runs_evaluation_physics(loaded):
   twin.__dict__.pop("eval_env", None)
   assert render.eval_env(twin).config.physics == robot.physics_preset(other)
   assert render.eval_env(twin).config.model_variant == "eval"
+  # what render_policy steps: families at the evaluation physics too
+  assert render.rollout_env(twin).config.physics == robot.physics_preset(other)
+  assert render.rollout_env(twin, "maze").config.model_variant == "eval"
+  assert render.rollout_env(run).config.physics == run.eval_env.config.physics
