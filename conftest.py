@@ -1,7 +1,8 @@
 """pytest set-up shared by tests/ and benchmarks/.
 
 - CPU and headless EGL unless the caller chose otherwise.
-- An opt-in persistent JAX compilation cache (``MJX_LOCO_JAX_CACHE=DIR``).
+- The persistent JAX compilation cache, on by default in ``.jax_cache/tests``
+  (``MJX_LOCO_JAX_CACHE=DIR`` moves it, ``MJX_LOCO_JAX_CACHE=`` turns it off).
 - Compiled code is released after every test module (see below).
 
 MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
@@ -10,6 +11,7 @@ functions are shared *within* a module through module fixtures and
 """
 
 import gc
+import json
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -18,11 +20,73 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
-# Opt-in only: CI starts cold, so a persistent cache gains little there, and
-# in-process sharing (module fixtures, train.cached_run) does the work.
+# The persistent compilation cache is on in tests: module fixtures and
+# train.cached_run share compiled functions within a module, but
+# _release_compiled_code (below) drops them when the module ends, and several
+# modules compile the same tiny training step, rollout or evaluation. With
+# the cache, later modules (and both xdist workers) load those executables
+# from disk instead of recompiling them, even on CI's cold first run.
+# MJX_LOCO_JAX_CACHE=DIR picks another directory; MJX_LOCO_JAX_CACHE= (empty)
+# turns it off.
 from mjx_loco import jax_cache  # noqa: E402
 
-jax_cache.enable_from_env()
+_ROOT = os.path.dirname(os.path.abspath(__file__))
+os.environ.setdefault(jax_cache.ENV_VAR, os.path.join(_ROOT, ".jax_cache", "tests"))
+CACHE_DIR = jax_cache.enable_from_env()
+
+# What the cache did in this process, reported at the end of the session.
+_CACHE_STATS = {"hits": 0, "misses": 0, "saved_s": 0.0}
+
+
+def _count_cache_event(event, **_):
+  if event == "/jax/compilation_cache/cache_hits":
+    _CACHE_STATS["hits"] += 1
+  elif event == "/jax/compilation_cache/cache_misses":
+    _CACHE_STATS["misses"] += 1
+
+
+def _count_cache_saving(event, duration_secs, **_):
+  if event == "/jax/compilation_cache/compile_time_saved_sec":
+    _CACHE_STATS["saved_s"] += float(duration_secs)
+
+
+jax.monitoring.register_event_listener(_count_cache_event)
+jax.monitoring.register_event_duration_secs_listener(_count_cache_saving)
+
+
+def _stats_path(worker):
+  return os.path.join(CACHE_DIR, f"session-stats-{worker}.json")
+
+
+def pytest_sessionstart(session):
+  if CACHE_DIR and not hasattr(session.config, "workerinput"):  # the controller
+    for name in os.listdir(CACHE_DIR) if os.path.isdir(CACHE_DIR) else ():
+      if name.startswith("session-stats-"):
+        os.remove(os.path.join(CACHE_DIR, name))
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist tells the controller this worker is done
+def pytest_sessionfinish(session):
+  if CACHE_DIR:  # each process (xdist worker or the only one) writes its own
+    worker = getattr(session.config, "workerinput", {}).get("workerid", "main")
+    os.makedirs(CACHE_DIR, exist_ok=True)
+    with open(_stats_path(worker), "w") as f:
+      json.dump(_CACHE_STATS, f)
+
+
+def pytest_terminal_summary(terminalreporter):
+  if not CACHE_DIR or not os.path.isdir(CACHE_DIR):
+    return
+  stats = [json.load(open(os.path.join(CACHE_DIR, n)))
+           for n in sorted(os.listdir(CACHE_DIR)) if n.startswith("session-stats-")]
+  if stats:
+    hits = sum(s["hits"] for s in stats)
+    misses = sum(s["misses"] for s in stats)
+    saved = sum(s["saved_s"] for s in stats)
+    terminalreporter.write_line(
+        f"JAX persistent compilation cache ({CACHE_DIR}): {hits} executables loaded, "
+        f"{misses} compiled and written, "
+        f"{saved:.0f} s of compilation saved")
 
 
 @pytest.fixture(autouse=True, scope="module")

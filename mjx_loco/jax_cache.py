@@ -1,10 +1,11 @@
-"""The opt-in persistent JAX compilation cache (``MJX_LOCO_JAX_CACHE=DIR``).
+"""The persistent JAX compilation cache (``MJX_LOCO_JAX_CACHE=DIR``).
 
 MJX compiles slowly (about a minute per jitted env step on CPU); with the
-variable set, ``python -m mjx_loco.train`` and the test suite keep compiled
-executables in DIR across processes (e.g. from one ``--resume`` device
-command to the next on the same machine). Off by default: a cold cache
-gains nothing and CI starts cold.
+variable set, ``python -m mjx_loco.train`` keeps compiled executables in DIR
+across processes (e.g. from one ``--resume`` device command to the next on
+the same machine). Off by default for the library (a user's first run gains
+nothing from an empty cache); the test suite's conftest.py turns it on in
+``.jax_cache/tests`` unless the variable is set (empty: off).
 """
 
 from __future__ import annotations

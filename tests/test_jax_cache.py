@@ -1,4 +1,8 @@
-"""The opt-in persistent compilation cache is set from MJX_LOCO_JAX_CACHE only."""
+"""The persistent compilation cache: set from MJX_LOCO_JAX_CACHE, on in the test suite."""
+
+import os
+
+import jax
 
 from mjx_loco import jax_cache
 
@@ -12,3 +16,13 @@ def test_cache_follows_the_environment_variable(monkeypatch, tmp_path):
   assert jax_cache.enable_from_env() == str(tmp_path)
   assert updates["jax_compilation_cache_dir"] == str(tmp_path)
   assert updates["jax_persistent_cache_min_entry_size_bytes"] == 0
+
+
+def test_the_suite_runs_with_the_cache_on_unless_turned_off():
+  # conftest.py turns the cache on (.jax_cache/tests) unless the variable is
+  # set; set but empty means off.
+  directory = os.environ.get(jax_cache.ENV_VAR)
+  assert directory is not None  # conftest set a default
+  if directory:
+    assert jax.config.jax_compilation_cache_dir == directory
+    assert jax.config.jax_persistent_cache_min_compile_time_secs == 1.0
