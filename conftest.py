@@ -11,7 +11,6 @@ functions are shared *within* a module through module fixtures and
 """
 
 import gc
-import json
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -54,39 +53,33 @@ jax.monitoring.register_event_listener(_count_cache_event)
 jax.monitoring.register_event_duration_secs_listener(_count_cache_saving)
 
 
-def _stats_path(worker):
-  return os.path.join(CACHE_DIR, f"session-stats-{worker}.json")
-
-
-def pytest_sessionstart(session):
-  if CACHE_DIR and not hasattr(session.config, "workerinput"):  # the controller
-    for name in os.listdir(CACHE_DIR) if os.path.isdir(CACHE_DIR) else ():
-      if name.startswith("session-stats-"):
-        os.remove(os.path.join(CACHE_DIR, name))
-
-
-@pytest.hookimpl(tryfirst=True)  # before xdist tells the controller this worker is done
 def pytest_sessionfinish(session):
-  if CACHE_DIR:  # each process (xdist worker or the only one) writes its own
-    worker = getattr(session.config, "workerinput", {}).get("workerid", "main")
-    os.makedirs(CACHE_DIR, exist_ok=True)
-    with open(_stats_path(worker), "w") as f:
-      json.dump(_CACHE_STATS, f)
+  # An xdist worker hands its counts to the controller (pytest_testnodedown);
+  # xdist's own sessionfinish wrapper sends workeroutput after this runs.
+  if hasattr(session.config, "workeroutput"):
+    session.config.workeroutput["jax_cache_stats"] = dict(_CACHE_STATS)
+
+
+_WORKER_STATS = []  # the controller's copy of each finished worker's counts
+
+
+@pytest.hookimpl(optionalhook=True)  # an xdist hook: absent without xdist
+def pytest_testnodedown(node, error):
+  stats = getattr(node, "workeroutput", {}).get("jax_cache_stats")
+  if stats:
+    _WORKER_STATS.append(stats)
 
 
 def pytest_terminal_summary(terminalreporter):
-  if not CACHE_DIR or not os.path.isdir(CACHE_DIR):
+  if not CACHE_DIR:
     return
-  stats = [json.load(open(os.path.join(CACHE_DIR, n)))
-           for n in sorted(os.listdir(CACHE_DIR)) if n.startswith("session-stats-")]
-  if stats:
-    hits = sum(s["hits"] for s in stats)
-    misses = sum(s["misses"] for s in stats)
-    saved = sum(s["saved_s"] for s in stats)
-    terminalreporter.write_line(
-        f"JAX persistent compilation cache ({CACHE_DIR}): {hits} executables loaded, "
-        f"{misses} compiled and written, "
-        f"{saved:.0f} s of compilation saved")
+  stats = _WORKER_STATS or [_CACHE_STATS]  # xdist workers, else this process
+  hits = sum(s["hits"] for s in stats)
+  misses = sum(s["misses"] for s in stats)
+  saved = sum(s["saved_s"] for s in stats)
+  terminalreporter.write_line(
+      f"JAX persistent compilation cache ({CACHE_DIR}): {hits} executables loaded, "
+      f"{misses} compiled and written, {saved:.0f} s of compilation saved")
 
 
 @pytest.fixture(autouse=True, scope="module")

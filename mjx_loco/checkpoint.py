@@ -6,7 +6,8 @@ the replicated state), the environment state (per-device shards, with the
 bulky per-environment terrain arrays removed: they are regenerated from each
 environment's task key on restore; and each environment's mjx.Data reduced to
 its state and inputs: the next physics step recomputes the rest), and a
-JSON-able ``meta`` dict (config, iteration, device count). ``latest_step`` finds the newest complete one.
+JSON-able ``meta`` dict (config, iteration, device count). ``latest_step``
+finds the newest complete one.
 """
 
 from __future__ import annotations
