@@ -12,6 +12,7 @@ functions are shared *within* a module through module fixtures and
 
 import gc
 import os
+import sys
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -96,5 +97,8 @@ def _release_compiled_code():
   them even while the jitted functions live on (a later call recompiles).
   """
   yield
+  ppo = sys.modules.get("mjx_loco.ppo")
+  if ppo is not None:  # the trainers' ahead-of-time executables, which clear_caches keeps
+    ppo.release_compiled()
   jax.clear_caches()
   gc.collect()

@@ -21,9 +21,12 @@ steps and splits the (envs x time) batch by environment into
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
-from typing import Any, Callable, Mapping, Tuple
+import warnings
+import weakref
+from typing import Any, Callable, Mapping, Optional, Tuple
 
 import flax
 import jax
@@ -129,6 +132,11 @@ class Trainer:
     self._pmapped_iteration = jax.pmap(self._iteration, axis_name=AXIS, donate_argnums=(0, 1))
     self.reset = jax.pmap(env.reset, axis_name=AXIS)
     self._identity = jax.pmap(lambda tree: tree, axis_name=AXIS)
+    # The iteration compiled ahead of its first call (compile_in_background),
+    # or the Future of that compilation; None: the jitted path compiles it.
+    self._compiled_iteration: Optional[Any] = None
+    self._compiling: Optional[concurrent.futures.Future] = None
+    _TRAINERS.add(self)
 
   def as_pmapped(self, tree):
     """The same values with the sharding a pmap output has. Inputs placed
@@ -141,13 +149,53 @@ class Trainer:
     (as Brax does): a weakly typed leaf in a fresh state would otherwise
     compile the iteration a second time on its second call."""
     state, env_state = strip_weak_types((state, env_state))
-    state, env_state, metrics = self._pmapped_iteration(state, env_state)
+    if self._compiling is not None:
+      future, self._compiling = self._compiling, None
+      try:
+        self._compiled_iteration = future.result()
+      except Exception as e:  # an optimisation only: the jitted path still works
+        warnings.warn(f"the iteration's background compilation failed ({type(e).__name__}: "
+                      f"{e}); compiling it on this call instead", RuntimeWarning)
+    run = self._compiled_iteration or self._pmapped_iteration
+    state, env_state, metrics = run(state, env_state)
     return (*strip_weak_types((state, env_state)), metrics)
+
+  def compile_in_background(self, seed: int = 0) -> None:
+    """Start compiling the iteration in a background thread (once per trainer).
+
+    The first iteration of a run otherwise compiles on its own call, after
+    the reset (the task pool's terrains, compiled and generated) and any
+    evaluation before training, which compile too: XLA compiles each in
+    turn. Started before them, the iteration's compilation (from the shapes
+    of ``init(seed)``'s outputs, traced in that thread without running
+    anything) overlaps them, and ``iteration`` then calls the compiled executable: the same
+    program, the same numbers. Single-process runs only (multi-host runs
+    keep the jitted path)."""
+    if self._compiling is None and self._compiled_iteration is None:
+      self._compiling = _BACKGROUND.submit(
+          lambda: self._pmapped_iteration.lower(*self.input_specs(seed)).compile())
+
+  def input_specs(self, seed: int = 0):
+    """Shapes and dtypes (weak types stripped) of ``init(seed)``'s outputs,
+    as ``iteration`` takes them; traced, nothing runs or compiles."""
+    state, env_keys = jax.eval_shape(lambda: self._initial(seed))
+    state = jax.tree_util.tree_map(
+        lambda s: jax.ShapeDtypeStruct((self.num_devices,) + s.shape, s.dtype), state)
+    env_state = jax.eval_shape(self.reset, env_keys)
+    return jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype),
+                                  (state, env_state))
+
+  def release_compiled(self) -> None:
+    """Drop the ahead-of-time executable (the next iteration compiles again)."""
+    if self._compiling is not None:
+      self._compiling.result()
+      self._compiling = None
+    self._compiled_iteration = None
 
   # -- state ------------------------------------------------------------------
 
-  def init(self, seed: int):
-    """Replicated training state and sharded env state for ``seed``."""
+  def _initial(self, seed: int):
+    """The training state of ``seed`` (one copy) and the env keys, split by device."""
     key = jax.random.PRNGKey(seed)
     key_policy, key_value, key_env, key_train = jax.random.split(key, 4)
     params = ppo_losses.PPONetworkParams(
@@ -158,12 +206,17 @@ class Trainer:
                           optimizer_state=self.optimizer.init(params),
                           env_steps=jnp.zeros((), jnp.int32),
                           key=key_train)
+    env_keys = jax.random.split(key_env, self.cfg.num_envs).reshape(
+        (self.num_devices, -1, 2))
+    return state, env_keys
+
+  def init(self, seed: int):
+    """Replicated training state and sharded env state for ``seed``."""
+    state, env_keys = self._initial(seed)
     # Replicated, the training key included: action noise is drawn per
     # environment from (key, global env index), so results do not depend on
     # how the environments are split over devices.
     state = compat.device_put_replicated(state, self.devices)
-    env_keys = jax.random.split(key_env, self.cfg.num_envs).reshape(
-        (self.num_devices, -1, 2))
     env_state = self.reset(env_keys)
     return self.as_pmapped(strip_weak_types(state)), env_state
 
@@ -221,6 +274,21 @@ class Trainer:
     new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
                               env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
     return new_state, env_state, metrics
+
+
+# One worker: the ahead-of-time compilations of iterations run one at a
+# time, beside the main thread's own compilations and device work.
+_BACKGROUND = concurrent.futures.ThreadPoolExecutor(max_workers=1,
+                                                     thread_name_prefix="ppo-compile")
+_TRAINERS: "weakref.WeakSet[Trainer]" = weakref.WeakSet()
+
+
+def release_compiled() -> None:
+  """Drop every trainer's ahead-of-time executable. ``jax.clear_caches``
+  frees what jit compiled, not these: a process that compiles many trainers
+  (the test suite) calls this too."""
+  for trainer in list(_TRAINERS):
+    trainer.release_compiled()
 
 
 def strip_weak_types(tree):

@@ -401,6 +401,9 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
 
   run = cached_run(cfg)
   t_compile = time.perf_counter()
+  if jax.process_count() == 1:
+    # The iteration compiles while the reset and the first evaluation do.
+    run.trainer.compile_in_background(cfg.seed)
   state, env_state = run.trainer.init(cfg.seed)
   if resume is not None:
     restored, meta = checkpoint.load(ckpt_dir, _checkpoint_tree(run, state, env_state))

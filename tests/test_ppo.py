@@ -73,6 +73,54 @@ def test_resume_from_checkpoint_matches_uninterrupted_run(trainer, tmp_path):
                          full, jax.tree_util.tree_map(np.asarray, s_res.params))
 
 
+def test_iteration_compiled_in_the_background_is_the_one_that_runs(trainer):
+  """``compile_in_background`` compiles the iteration beside the reset; the
+  iterations then compile nothing and give the numbers of the jitted path
+  (the module's trainer, which compiles on its first call)."""
+  compiles = []
+
+  def listener(event, duration, **kwargs):
+    if event == "/jax/core/compile/backend_compile_duration":
+      compiles.append(kwargs.get("fun_name"))
+
+  jax.monitoring.register_event_duration_secs_listener(listener)
+  try:
+    aot = make_trainer()
+    aot.compile_in_background(seed=5)
+    state, env_state = aot.init(seed=5)
+    aot._compiling.result()
+    assert compiles  # the background thread's compilation (and init's)
+    compiles.clear()
+    s_aot, _, m_aot = _run(aot, state, env_state, 2)
+    assert compiles == [] and aot._compiled_iteration is not None
+    state, env_state = trainer.init(seed=5)
+    compiles.clear()
+    s_jit, _, m_jit = _run(trainer, state, env_state, 2)
+  finally:
+    jax.monitoring.unregister_event_duration_listener(listener)
+  assert m_aot == m_jit
+  jax.tree_util.tree_map(np.testing.assert_array_equal,
+                         jax.tree_util.tree_map(np.asarray, s_aot),
+                         jax.tree_util.tree_map(np.asarray, s_jit))
+  aot.release_compiled()
+  assert aot._compiled_iteration is None and aot._compiling is None
+
+
+def test_a_failed_background_compilation_falls_back_to_the_jitted_path(trainer, monkeypatch):
+  fallback = make_trainer()
+  fallback._pmapped_iteration = trainer._pmapped_iteration  # compiled by the tests above
+
+  def broken(seed):
+    raise RuntimeError("no specs today")
+
+  monkeypatch.setattr(fallback, "input_specs", broken)
+  fallback.compile_in_background(seed=5)
+  state, env_state = fallback.init(seed=5)
+  with pytest.warns(RuntimeWarning, match="no specs today"):
+    _, _, metrics = _run(fallback, state, env_state, 1)
+  assert fallback._compiled_iteration is None and np.isfinite(metrics[0]["total_loss"])
+
+
 def test_bad_settings_raise_before_compiling():
   with pytest.raises(ValueError, match="num_minibatches"):
     ppo.PPOConfig(num_envs=6, num_minibatches=4)
