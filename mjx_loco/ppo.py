@@ -168,9 +168,9 @@ class Trainer:
     evaluation before training, which compile too: XLA compiles each in
     turn. Started before them, the iteration's compilation (from the shapes
     of ``init(seed)``'s outputs, traced in that thread without running
-    anything) overlaps them, and ``iteration`` then calls the compiled executable: the same
-    program, the same numbers. Single-process runs only (multi-host runs
-    keep the jitted path)."""
+    anything) overlaps them, and ``iteration`` then calls the compiled
+    executable: the same program, the same numbers. ``train.train`` calls
+    this for single-process runs (multi-host runs keep the jitted path)."""
     if self._compiling is None and self._compiled_iteration is None:
       self._compiling = _BACKGROUND.submit(
           lambda: self._pmapped_iteration.lower(*self.input_specs(seed)).compile())
@@ -188,7 +188,9 @@ class Trainer:
   def release_compiled(self) -> None:
     """Drop the ahead-of-time executable (the next iteration compiles again)."""
     if self._compiling is not None:
-      self._compiling.result()
+      # wait for it (nothing compiles on after the drop); a failure it would
+      # have warned about at the next iteration is dropped with it
+      concurrent.futures.wait([self._compiling])
       self._compiling = None
     self._compiled_iteration = None
 

@@ -119,6 +119,9 @@ def test_a_failed_background_compilation_falls_back_to_the_jitted_path(trainer, 
   with pytest.warns(RuntimeWarning, match="no specs today"):
     _, _, metrics = _run(fallback, state, env_state, 1)
   assert fallback._compiled_iteration is None and np.isfinite(metrics[0]["total_loss"])
+  fallback.compile_in_background(seed=5)  # failing again, never consumed:
+  fallback.release_compiled()  # the suite's per-module release does not raise
+  assert fallback._compiling is None
 
 
 def test_bad_settings_raise_before_compiling():
