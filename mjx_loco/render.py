@@ -18,8 +18,9 @@ training family), until it ends (success, fall, out of bounds, time limit) or
 ``--seconds`` have passed, at the run's evaluation physics (``Run.eval_env``:
 the paper's 1 kHz for a run trained at ``--physics fast``). The frames are
 rendered on the host: the episode's heightfield is uploaded to the renderer
-(``mjr_uploadHField``), qpos and the people's mocap poses are set per frame, a camera tracks the
-robot and a red sphere on a pole marks the target. One frame every 1/fps s
+(``mjr_uploadHField``), qpos and the people's mocap poses are set per
+frame, a camera tracks the robot and a red sphere on a pole marks the
+target. One frame every 1/fps s
 from t = 0 to the episode's end, both included.
 
 Outputs: ``.mp4`` (mediapy; needs the ffmpeg program, even width and height),
