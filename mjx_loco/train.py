@@ -372,7 +372,8 @@ def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
 
 def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,
           evaluate: bool = True, stop_after: Optional[int] = None,
-          max_minutes: Optional[float] = None, evaluate_start: bool = True) -> dict:
+          max_minutes: Optional[float] = None, evaluate_start: bool = True,
+          background_compile: bool = True) -> dict:
   """Run (or continue) training; returns a summary dict.
 
   ``stop_after`` ends the process-side loop after that many iterations of
@@ -382,6 +383,10 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   spent, the run ends early as if complete (checkpoint, exported policy,
   curve, evaluation; ``summary['stopped_early']``) and ``--resume`` can
   continue it to ``num_timesteps`` later.
+  ``background_compile``: compile the iteration in a background thread
+  while the reset and the first evaluation compile (single-process runs;
+  ``ppo.Trainer.compile_in_background``); False compiles it on its first
+  call, as plain ``jax.pmap`` does (same numbers either way).
   """
   if max_minutes is not None and not max_minutes > 0:
     raise ValueError(f"max_minutes={max_minutes!r} is invalid: accepted range is (0, inf)")
@@ -401,7 +406,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
 
   run = cached_run(cfg)
   t_compile = time.perf_counter()
-  if jax.process_count() == 1:
+  if background_compile and jax.process_count() == 1:
     # The iteration compiles while the reset and the first evaluation do.
     run.trainer.compile_in_background(cfg.seed)
   state, env_state = run.trainer.init(cfg.seed)
@@ -598,6 +603,10 @@ def main(argv=None):
                  help="skip only the evaluation before training (the untrained policy); the "
                       "final one still compares the policy with the open-loop TG")
   p.add_argument("--no-progress", action="store_true", help="no progress bar")
+  p.add_argument("--no-background-compile", action="store_true",
+                 help="compile the training iteration on its first call instead of in a "
+                      "background thread beside the reset and first evaluation (the same "
+                      "numbers; for debugging, or where concurrent compilation misbehaves)")
   p.add_argument("--distributed", action="store_true",
                  help="call jax.distributed.initialize() first (multi-host; reads the cluster "
                       "from the environment, e.g. JAX_COORDINATOR_ADDRESS / process ids)")
@@ -617,7 +626,8 @@ def main(argv=None):
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)
   summary = train(cfg, args.out, args.resume, progress=not args.no_progress,
                   evaluate=not args.no_eval, max_minutes=args.minutes,
-                  evaluate_start=not args.no_eval_start)
+                  evaluate_start=not args.no_eval_start,
+                  background_compile=not args.no_background_compile)
   for key in ("eval_start", "eval_end"):
     if key in summary:
       print(key, json.dumps(summary[key], default=_json_default)[:2000])

@@ -172,8 +172,38 @@ def test_cli_help_documents_every_flag(capsys):
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
-               "--physics"):
+               "--physics", "--no-background-compile"):
     assert flag in text
+
+
+def test_cli_passes_the_background_compile_choice(monkeypatch):
+  """``--no-background-compile`` reaches ``train`` (the default keeps it on)."""
+  seen = []
+  monkeypatch.setattr(train, "train", lambda *a, **k: seen.append(k["background_compile"]) or
+                      {"env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880"])
+  train.main(["--steps", "122880", "--no-background-compile"])
+  assert seen == [True, False]
+
+
+def test_background_compile_off_starts_none(monkeypatch, tmp_path):
+  """``train(background_compile=False)`` never starts the background
+  compilation, True does; stopped at ``init`` (nothing compiles)."""
+  from mjx_loco import ppo
+  started = []
+
+  class Stop(Exception):
+    pass
+
+  def stop(self, seed):
+    raise Stop()
+  monkeypatch.setattr(ppo.Trainer, "compile_in_background",
+                      lambda self, seed=0: started.append(seed))
+  monkeypatch.setattr(ppo.Trainer, "init", stop)
+  for flag in (False, True):
+    with pytest.raises(Stop):
+      train.train(CFG, str(tmp_path / str(flag)), progress=False, background_compile=flag)
+  assert started == [CFG.seed]
 
 
 def test_config_rebuilds_from_its_recipe():
