@@ -170,7 +170,8 @@ class Trainer:
     of ``init(seed)``'s outputs, traced in that thread without running
     anything) overlaps them, and ``iteration`` then calls the compiled
     executable: the same program, the same numbers. ``train.train`` calls
-    this for single-process runs (multi-host runs keep the jitted path)."""
+    this for single-process runs unless ``background_compile=False``
+    (``--no-background-compile``); multi-host runs keep the jitted path."""
     if self._compiling is None and self._compiled_iteration is None:
       self._compiling = _BACKGROUND.submit(
           lambda: self._pmapped_iteration.lower(*self.input_specs(seed)).compile())
