@@ -516,6 +516,9 @@ def improvement_range(full: dict, reactive: dict) -> dict:
 
 
 COLUMNS = SCENES + ("mean",)
+# Per-episode fields each row summarises (results.json ``rows.<id>.summary``);
+# fall and timeout say how a low tcr came about (table.md's outcomes line).
+SUMMARY_FIELDS = ("tcr", "success", "fall", "timeout", "mean_abs_action_change")
 
 
 def _cell(m: dict, digits: int = 2) -> str:
@@ -640,9 +643,7 @@ def run_experiment(exp: ExperimentConfig, argv: Sequence[str] = (), verbose: boo
     per_seed = [seeds[str(s)]["episodes"] for s in exp.seeds]
     results["rows"][r.run_id] = {
         "name": r.name, "make_config": r.make_config_args(), "seeds": seeds,
-        "summary": {"tcr": summarize_row(per_seed, "tcr"),
-                    "success": summarize_row(per_seed, "success"),
-                    "mean_abs_action_change": summarize_row(per_seed, "mean_abs_action_change")},
+        "summary": {f: summarize_row(per_seed, f) for f in SUMMARY_FIELDS},
         "train_wall_s": train_wall[r.run_id]}
   results["stamp"] = stamp(exp, argv, train_wall)
   write_outputs(exp, results, extra_markdown)
@@ -677,11 +678,26 @@ def notes(exp: ExperimentConfig, results: dict) -> str:
   if unfinished:
     lines.append("Unfinished runs (time budget spent; evaluated at their last export): " +
                  ", ".join(unfinished) + ".")
+  lines.append("Episode outcomes, every scene and seed pooled (success / fall / timeout "
+               "rates of the episodes): " + "; ".join(outcome_text(v) for v in rows.values()) +
+               ".")
   cost = ", ".join(f"{v['name']} {v['train_wall_s']['total_s']:.0f} s" for v in rows.values())
   lines.append(f"Training wall time per row (all seeds, all calls): {cost}.")
+  evals = ", ".join(f"{v['name']} {sum(d['eval_wall_s'] for d in v['seeds'].values()):.0f} s"
+                    for v in rows.values())
+  lines.append(f"Evaluation wall time per row (all seeds; a cached evaluation counts the time "
+               f"it took when computed): {evals}.")
   lines.append(f"Revision `{st['revision']}`, device `{st['device_kind']}`, {st['date']}; "
                f"command: `{' '.join(st['command'])}`.")
   return "\n".join(f"- {l}" for l in lines)
+
+
+def outcome_text(row: dict) -> str:
+  """``name: success a, fall b, timeout c (n episodes)`` from a row's summary."""
+  sm = row["summary"]
+  return (f"{row['name']}: success {sm['success']['mean']['mean']:.2f}, fall "
+          f"{sm['fall']['mean']['mean']:.2f}, timeout {sm['timeout']['mean']['mean']:.2f} "
+          f"({sm['tcr']['mean']['n_episodes']} episodes)")
 
 
 def write_outputs(exp: ExperimentConfig, results: dict, extra_markdown=None) -> None:

@@ -196,6 +196,12 @@ def _check_outputs(out, results, names, per_scene):
       assert np.all(np.asarray(eps[s]["length"]) <= tables.SMOKE_MAX_STEPS)
       assert row["summary"]["tcr"][s]["mean"] == pytest.approx(tcr.mean())
       assert row["summary"]["tcr"][s]["std_episodes"] == pytest.approx(tcr.std())
+    for field in ("fall", "timeout", "success"):
+      pooled = np.concatenate([eps[s][field] for s in SCENES])
+      assert row["summary"][field]["mean"]["mean"] == pytest.approx(pooled.mean()), field
+    assert tables.outcome_text(row) in md
+    assert f"({len(SCENES) * per_scene} episodes)" in tables.outcome_text(row)
+  assert "Evaluation wall time per row" in md
   from PIL import Image
   with Image.open(os.path.join(out, "heatmap.png")) as im:
     rgb = np.asarray(im.convert("RGB"))
