@@ -132,6 +132,23 @@ def run_physics(report, quick, sizes, labels=None):
   report["physics"] = rows
 
 
+def lidar_share(report):
+  """Issue 5's ratio from one report: the scan's cost per policy step over
+  the ``paper`` physics policy step (physics step x action_repeat) at the
+  same env count, both measured in this process. None without both rows."""
+  scan = report.get("lidar") or {}
+  n = scan.get("num_envs")
+  rows = [r for r in report.get("physics", []) if r.get("label") == "paper"
+          and r.get("num_envs") == n]
+  keys = ("scan_per_policy_step_every_step_s", "scan_per_policy_step_default_refresh_s")
+  if not rows or any(k not in scan for k in keys):
+    return None
+  step_s = n / rows[0]["env_steps_per_s"]
+  return dict(num_envs=n, physics_policy_step_s=step_s,
+              every_step=scan[keys[0]] / step_s, default_refresh=scan[keys[1]] / step_s,
+              target_every_step=0.25)
+
+
 def run_optional(report, quick, module, key, **kwargs):
   try:
     mod = importlib.import_module(module)
@@ -239,6 +256,10 @@ def main(argv=None):
     save()
   if "lidar" in sections:
     run_optional(report, args.quick, "gpu_lidar", "lidar", light=args.lidar_light)
+    share = lidar_share(report)
+    if share is not None:
+      report["lidar_share"] = share
+      print(json.dumps(dict(kind="lidar_share", **share)), flush=True)
     save()
   if "env" in sections:
     # the env section sweeps --sizes when given (its own default otherwise)

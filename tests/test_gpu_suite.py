@@ -103,3 +103,21 @@ def test_checkpoint_size_counts_the_stripped_state():
   assert out["stored_per_env_data_bytes"] < 0.1 * out["terrains_stripped_per_env_data_bytes"]
   with pytest.raises(ValueError, match="num_envs"):
     checkpoint_size.measure("tiny", 0)
+
+
+def test_lidar_share_uses_the_paper_row_at_the_scans_env_count():
+  """Issue 5's ratio: scan time over the ``paper`` policy step of the same
+  env count from the same report; absent when either row is missing."""
+  scan = dict(num_envs=4, scan_per_policy_step_every_step_s=0.002,
+              scan_per_policy_step_default_refresh_s=0.0002)
+  physics = [dict(label="fast", num_envs=4, env_steps_per_s=4000),
+             dict(label="paper", num_envs=8, env_steps_per_s=8000),
+             dict(label="paper", num_envs=4, env_steps_per_s=400)]   # 10 ms per policy step
+  share = gpu_suite.lidar_share(dict(lidar=scan, physics=physics))
+  assert share["num_envs"] == 4
+  assert share["physics_policy_step_s"] == pytest.approx(0.01)
+  assert share["every_step"] == pytest.approx(0.2)
+  assert share["default_refresh"] == pytest.approx(0.02)
+  assert gpu_suite.lidar_share(dict(lidar=scan, physics=physics[:2])) is None
+  assert gpu_suite.lidar_share(dict(physics=physics)) is None
+  assert gpu_suite.lidar_share(dict(lidar=dict(num_envs=4, error="x"), physics=physics)) is None
