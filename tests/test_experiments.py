@@ -20,7 +20,7 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from experiments import foot_heights, table2, table3, tables  # noqa: E402
+from experiments import foot_heights, scene_eval, table2, table3, tables  # noqa: E402
 
 SCENES = tables.SCENES
 
@@ -102,6 +102,26 @@ def test_foot_heights_needs_a_trained_full_run(no_training, tmp_path):
                        "--preset", "cpu"])
 
 
+@pytest.mark.parametrize("argv, text", [
+    (["--per-scene", "0"], "per_scene=0"),
+    (["--eval-physics", "warp"], "eval_physics='warp'"),
+    (["--max-steps", "0"], "max_steps=0"),
+])
+def test_scene_eval_bad_flags(argv, text, no_training, tmp_path):
+  with pytest.raises(ValueError, match=text):
+    scene_eval.main([str(tmp_path)] + argv + ["--out", str(tmp_path / "o")])
+
+
+def test_scene_eval_needs_existing_distinct_run_dirs(no_training, tmp_path):
+  with pytest.raises(ValueError, match="existing run directory"):
+    scene_eval.main([str(tmp_path / "absent"), "--out", str(tmp_path / "o")])
+  (tmp_path / "a" / "run").mkdir(parents=True)
+  (tmp_path / "b" / "run").mkdir(parents=True)
+  with pytest.raises(ValueError, match="base names"):
+    scene_eval.main([str(tmp_path / "a" / "run"), str(tmp_path / "b" / "run"),
+                     "--out", str(tmp_path / "o")])
+
+
 def test_help_documents_every_flag(capsys):
   for main, flags in ((table2.main, ()), (table3.main, ())):
     with pytest.raises(SystemExit):
@@ -120,6 +140,12 @@ def test_help_documents_every_flag(capsys):
   out = capsys.readouterr().out
   for flag in ("--runs-dir", "--preset", "--seed", "--seconds", "--difficulty",
                "--eval-physics", "--out", "--smoke"):
+    assert flag in out, flag
+  with pytest.raises(SystemExit):
+    scene_eval.main(["--help"])
+  out = capsys.readouterr().out
+  for flag in ("run_dirs", "--per-scene", "--eval-physics", "--max-steps", "--baseline",
+               "--out"):
     assert flag in out, flag
 
 
@@ -295,6 +321,36 @@ def test_foot_heights_figure_and_traces(smoke):
     assert np.all(np.isfinite(h)) and np.all(np.abs(h) < 0.5)
     assert tr["outcome"] in foot_heights.OUTCOMES + ("running",)
   assert res["runs"]["PMTG (full)"]["run_dir"].endswith("full_seed0")
+
+
+def test_scene_eval_of_a_table_run_reproduces_its_table_episodes(smoke, tmp_path):
+  """``scene_eval`` on Table II's multi-task run: the same tasks, key, step
+  cap and physics as the table's evaluation, so the same episodes; the
+  open-loop TG row beside it on the same tasks."""
+  full = smoke["t2"]["rows"]["full"]["seeds"]["0"]
+  out = tmp_path / "se"
+  rep = scene_eval.main([full["run_dir"], "--per-scene", str(tables.SMOKE_PER_SCENE),
+                         "--max-steps", str(tables.SMOKE_MAX_STEPS), "--eval-physics", "run",
+                         "--baseline", "--out", str(out)])
+  name = os.path.basename(full["run_dir"])
+  assert list(rep["rows"]) == [name, scene_eval.BASELINE]
+  row = rep["rows"][name]
+  assert row["episodes"] == full["episodes"]
+  tg = rep["rows"][scene_eval.BASELINE]
+  for s in SCENES:
+    assert len(tg["episodes"][s]["tcr"]) == tables.SMOKE_PER_SCENE
+    assert row["summary"]["tcr"][s]["std_episodes"] == pytest.approx(
+        np.std(row["episodes"][s]["tcr"]))
+  assert tg["episodes"] != row["episodes"]
+  md = open(out / "table.md").read()
+  for n in (name, scene_eval.BASELINE):
+    line = next(l for l in md.splitlines() if l.startswith(f"| {n} |"))
+    assert line.count("±") == len(SCENES) + 1
+    assert f"- {n}: {len(SCENES) * tables.SMOKE_PER_SCENE} episodes" in md
+  on_disk = json.load(open(out / "results.json"))
+  assert on_disk["rows"][name]["episodes"] == full["episodes"]
+  assert on_disk["stamp"]["revision"] == tables.git_revision()
+  assert on_disk["stamp"]["per_scene"] == tables.SMOKE_PER_SCENE
 
 
 def test_train_physics_reaches_the_run_config():
