@@ -11,9 +11,10 @@ evaluation model variant in which dynamic_env's people walk, the paper's
 an exported policy or a checkpoint (``train.load_policy``): a run trained
 by ``python -m mjx_loco.train`` elsewhere, one committed under
 ``experiments/results/``, or a table run (rebuilt from its manifest; on
-the table's preset, step cap and physics it gives the table's episodes). The scenes are sized for each run's terrain grid
-(``render.scene_config_for``), so runs of different presets get different
-scene sizes: compare rows of one preset.
+the table's preset, step cap and physics it gives the table's episodes).
+The scenes are sized for each run's terrain grid (``render.scene_config_for``),
+so runs of different presets get different scene sizes: compare rows of
+one preset.
 
 With one run per row there is no spread over training seeds: the +- of
 ``table.md`` is the standard deviation over the row's episodes (the tables'
@@ -37,7 +38,6 @@ import sys
 import time
 from typing import Optional, Sequence
 
-import numpy as np
 
 if __package__ in (None, ""):
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -46,20 +46,6 @@ from experiments import tables  # noqa: E402
 
 EVAL_PHYSICS = ("paper", "run")
 BASELINE = "open-loop TG"
-
-
-def eval_env_config(run_cfg, eval_physics: str):
-  """The run's env in the evaluation model variant, at the evaluation physics."""
-  from mjx_loco import robot
-  physics = robot.physics_preset("paper") if eval_physics == "paper" else run_cfg.env.physics
-  return dataclasses.replace(run_cfg.env, model_variant="eval", physics=physics)
-
-
-def episodes_by_scene(res) -> dict:
-  """{scene: {field: [...]}} of an ``EvalResult`` on the scene tasks."""
-  labels = np.asarray(res.labels)
-  return {s: {k: tables._floats(np.asarray(res.episodes[k])[labels == s])
-              for k in tables.EPISODE_FIELDS} for s in tables.SCENES}
 
 
 def summarize(episodes: dict) -> dict:
@@ -93,12 +79,12 @@ def evaluate_dirs(run_dirs: Sequence[str], per_scene: int, eval_physics: str = "
   first_env = None
   for name, path in zip(names, run_dirs):
     run, params = _load(path)
-    ecfg = eval_env_config(run.cfg, eval_physics)
-    tasks, labels, note, scfg = tables.scene_tasks(ecfg.terrain, per_scene)
+    ecfg = tables.scene_env_config(run.cfg, eval_physics)
+    tasks, labels, note, _ = tables.scene_tasks(ecfg.terrain, per_scene)
     env = NavEnv(ecfg)
-    first_env = first_env or (env, tasks, labels, note)
     cap = scenes.max_episode_steps(ecfg, tasks)
     cap = cap if max_steps is None else min(cap, max_steps)
+    first_env = first_env or (env, tasks, labels, note, cap)
     t0 = time.perf_counter()
     res = rollout.evaluate(env, run.policy, params, key, tasks=tasks, labels=labels,
                            max_steps=cap, verbose=False)
@@ -107,9 +93,7 @@ def evaluate_dirs(run_dirs: Sequence[str], per_scene: int, eval_physics: str = "
     if verbose:
       _print_row(name, rows[name])
   if baseline:
-    env, tasks, labels, note = first_env
-    cap = scenes.max_episode_steps(env.config, tasks)
-    cap = cap if max_steps is None else min(cap, max_steps)
+    env, tasks, labels, note, cap = first_env
     tg, tg_params = rollout.open_loop_policy(env)
     t0 = time.perf_counter()
     res = rollout.evaluate(env, tg, tg_params, key, tasks=tasks, labels=labels,
@@ -131,7 +115,7 @@ def _load(path: str):
 
 
 def _row(res, wall, cap, note, ecfg, path) -> dict:
-  episodes = episodes_by_scene(res)
+  episodes = tables.episodes_by_scene(res)
   return {"run_dir": path, "episodes": episodes, "summary": summarize(episodes),
           "eval_wall_s": round(wall, 2), "max_steps": int(cap), "scene_note": note,
           "physics": dataclasses.asdict(ecfg.physics)}

@@ -364,7 +364,6 @@ def eval_env_config(exp: ExperimentConfig, run_cfg, reference=None):
   """The run's env config in the evaluation model variant, at the evaluation
   physics, with the terrain's training-only fields set to the reference's
   (module doc). ValueError if the terrain differs otherwise."""
-  from mjx_loco import robot
   reference = reference_terrain(exp) if reference is None else reference
   ter = run_cfg.env.terrain
   same = dataclasses.replace(ter, **{k: getattr(reference, k) for k in _TRAINING_ONLY_TERRAIN})
@@ -373,10 +372,15 @@ def eval_env_config(exp: ExperimentConfig, run_cfg, reference=None):
                      "preset's in more than its training-only fields "
                      f"{_TRAINING_ONLY_TERRAIN} (accepted: rows differing in variant and "
                      "training families only)")
-  physics = (robot.physics_preset("paper") if exp.eval_physics == "paper"
-             else run_cfg.env.physics)
-  return dataclasses.replace(run_cfg.env, model_variant="eval", terrain=reference,
-                             physics=physics)
+  return dataclasses.replace(scene_env_config(run_cfg, exp.eval_physics), terrain=reference)
+
+
+def scene_env_config(run_cfg, eval_physics: str):
+  """The run's env config in the evaluation model variant (dynamic_env's
+  people walk) at the evaluation physics: 'paper' (1 kHz) or 'run' (its own)."""
+  from mjx_loco import robot
+  physics = robot.physics_preset("paper") if eval_physics == "paper" else run_cfg.env.physics
+  return dataclasses.replace(run_cfg.env, model_variant="eval", physics=physics)
 
 
 _SCENE_TASKS: dict = {}
@@ -425,6 +429,13 @@ def _floats(values) -> list:
   return [float(str(np.float32(x))) for x in np.asarray(values).ravel()]
 
 
+def episodes_by_scene(res) -> dict:
+  """{scene: {field: [...]}} of an ``EvalResult`` on the scene tasks."""
+  labels = np.asarray(res.labels)
+  return {s: {k: _floats(np.asarray(res.episodes[k])[labels == s]) for k in EPISODE_FIELDS}
+          for s in SCENES}
+
+
 def _hash(obj) -> str:
   return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -461,8 +472,7 @@ def evaluate_run(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = Tru
   res = rollout.evaluate(env, policy, params, jax.random.PRNGKey(EVAL_SEED), tasks=tasks,
                          labels=labels, max_steps=cap, verbose=False)
   wall = time.perf_counter() - t0
-  episodes = {s: {k: _floats(np.asarray(res.episodes[k])[res.labels == s])
-                  for k in EPISODE_FIELDS} for s in SCENES}
+  episodes = episodes_by_scene(res)
   if verbose:
     print(f"[{exp.table}] {row.run_id} seed {seed}: tcr " + ", ".join(
         f"{s} {np.mean(episodes[s]['tcr']):.3f}" for s in SCENES) + f" ({wall:.1f} s)",
