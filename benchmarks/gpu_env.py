@@ -25,6 +25,15 @@ preset's LiDAR, pool upkeep and reset capacity (a CPU smoke run). On its own::
     python benchmarks/gpu_env.py [--quick] [--sizes 1024,8192] [--variants plain,resets]
         [--json out.json]
 
+Compilation dominates a GPU sweep (minutes per size, host work), so
+``precompile_sizes`` (``gpu_suite.py --precompile-env``) compiles every size
+at once in parallel subprocesses into the persistent cache
+(``MJX_LOCO_JAX_CACHE=DIR``, required), then the sizes are timed one after
+the other in this process, loading those programs from the cache; their
+``compile_plus_first_run_s`` is then a cache load plus one run, and each
+row names the cache in ``compile_cache``. On its own:
+``MJX_LOCO_JAX_CACHE=DIR python benchmarks/gpu_env.py --compile-only --sizes N``.
+
 A progress line (``kind: env_progress``) is printed after the reset and
 after each variant's compile, and ``--json`` is rewritten after every size,
 so a device command cut off by its time limit still shows how far it got.
@@ -47,7 +56,7 @@ import bench_util  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from mjx_loco import env as E  # noqa: E402
-from mjx_loco import lidar  # noqa: E402
+from mjx_loco import jax_cache, lidar  # noqa: E402
 
 
 
@@ -80,6 +89,30 @@ def check_variants(variants) -> None:
                      f"of {VARIANTS}")
 
 
+def _programs(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int, variants):
+  """What a size compiles: the jitted reset, its keys, and one jitted scan per variant.
+  ``measure`` and ``precompile`` build them here, so both compile the same programs
+  (the persistent cache keys on the program)."""
+  nav = E.NavEnv(cfg)
+  fresh = E.wrap_for_training(nav, episode_length)
+  never = E.wrap_for_training(nav, None)
+  keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+  step_of = {"plain": fresh.env.step, "pool_only": never.step, "resets": fresh.step}
+  fns = {name: _unroll(step_of[name], steps, nav.action_size)
+         for name in VARIANTS if name in variants}
+  return jax.jit(fresh.reset), keys, fns
+
+
+def _start_states(state, num_envs: int, episode_length: int) -> dict:
+  """Each variant's start state from the reset's."""
+  # Stagger the episodes: num_envs / episode_length finish on every step.
+  staggered = state.replace(info=dict(state.info, steps=jnp.arange(num_envs, dtype=jnp.int32)
+                                      % episode_length))
+  # 'calm': no task ends by time (the per-task limits are far away).
+  calm = state.replace(info=dict(state.info, steps=jnp.zeros((num_envs,), jnp.int32)))
+  return {"plain": calm, "pool_only": calm, "resets": staggered}
+
+
 def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
             repeats: int = 3, variants=VARIANTS, log=None) -> dict:
   """One batch size. ``variants``: a subset of ``VARIANTS`` (each compiles
@@ -89,18 +122,9 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   check_variants(variants)
   log = log or (lambda d: None)
   peak_before = bench_util.peak_bytes()
-  nav = E.NavEnv(cfg)
-  fresh = E.wrap_for_training(nav, episode_length)
-  never = E.wrap_for_training(nav, None)
-  keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-  reset_s, state = _time(jax.jit(fresh.reset), keys)
-  # Stagger the episodes: num_envs / episode_length finish on every step.
-  state = state.replace(info=dict(state.info, steps=jnp.arange(num_envs, dtype=jnp.int32)
-                                  % episode_length))
-  # 'never': no task ends by time (the per-task limits are far away).
-  calm = state.replace(info=dict(state.info, steps=jnp.zeros((num_envs,), jnp.int32)))
-  variants = tuple(v for v in (("plain", fresh.env.step, calm), ("pool_only", never.step, calm),
-                               ("resets", fresh.step, state)) if v[0] in variants)
+  reset, keys, fns = _programs(cfg, num_envs, steps, episode_length, variants)
+  reset_s, state = _time(reset, keys)
+  starts = _start_states(state, num_envs, episode_length)
   log(dict(num_envs=num_envs, reset_compile_plus_run_s=round(reset_s, 2)))
   physics = cfg.physics
   out = dict(num_envs=num_envs, policy_steps=steps, episode_length=episode_length,
@@ -108,20 +132,20 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
              lidar=f"{cfg.lidar.channels}x{cfg.lidar.azimuths}/{cfg.lidar.refresh_interval}",
              physics_dt=physics.physics_dt, action_repeat=physics.action_repeat,
              pool_size=cfg.pool_slots, pool_refresh=cfg.pool_refresh,
-             reset_compile_plus_run_s=round(reset_s, 2))
-  fns, compile_s = {}, {}
-  for name, step, init in variants:
-    fns[name] = _unroll(step, steps, nav.action_size)
-    compile_s[name], _ = _time(fns[name], init, jax.random.PRNGKey(1))
+             reset_compile_plus_run_s=round(reset_s, 2),
+             compile_cache=jax.config.jax_compilation_cache_dir or None)
+  compile_s = {}
+  for name, fn in fns.items():
+    compile_s[name], _ = _time(fn, starts[name], jax.random.PRNGKey(1))
     log(dict(num_envs=num_envs, variant=name, compile_plus_first_run_s=round(compile_s[name], 2)))
   # Interleaved repeats, best of each: shared machines drift between runs.
   best, counts = {}, {}
   for r in range(repeats):
-    for name, _, init in variants:
-      run_s, (_, dones, rounds) = _time(fns[name], init, jax.random.PRNGKey(2))
+    for name, fn in fns.items():
+      run_s, (_, dones, rounds) = _time(fn, starts[name], jax.random.PRNGKey(2))
       best[name] = min(best.get(name, float("inf")), run_s)
       counts[name] = (int(dones), int(rounds))
-  for name, _, _ in variants:
+  for name in fns:
     env_sps = num_envs * steps / best[name]
     out[name] = dict(compile_plus_first_run_s=round(compile_s[name], 2),
                      run_s=round(best[name], 4), env_steps_per_s=round(env_sps),
@@ -141,21 +165,82 @@ def measure(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
   return out
 
 
-def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100,
-        repeats: int = 3, variants=VARIANTS, save=None) -> None:
-  """Fill ``report`` (the gpu_suite section dict); see the module doc."""
+def precompile(cfg: E.EnvConfig, num_envs: int, steps: int, episode_length: int,
+               variants=VARIANTS) -> dict:
+  """Compile one size's programs into the persistent cache without timing them.
+
+  The reset runs once (its state gives the scans their inputs); the scans are
+  compiled ahead of time (``lower().compile()``), not run. A later ``measure``
+  of the same size in another process then loads them from the cache, so
+  several sizes can compile in parallel processes (compilation is host work:
+  16 cores on the GPU machines) and still be timed one at a time."""
+  check_variants(variants)
+  if not jax.config.jax_compilation_cache_dir:
+    raise ValueError("precompile needs the persistent cache: set MJX_LOCO_JAX_CACHE=DIR")
+  t0 = time.perf_counter()
+  reset, keys, fns = _programs(cfg, num_envs, steps, episode_length, variants)
+  starts = _start_states(reset(keys), num_envs, episode_length)
+  out = dict(num_envs=num_envs, reset_s=round(time.perf_counter() - t0, 2))
+  for name, fn in fns.items():
+    t1 = time.perf_counter()
+    fn.lower(starts[name], jax.random.PRNGKey(1)).compile()
+    out[f"{name}_compile_s"] = round(time.perf_counter() - t1, 2)
+  return out
+
+
+def _config(quick: bool) -> E.EnvConfig:
   if quick:
     # The tiny grid and fast physics, with the paper preset's LiDAR, pool
     # upkeep rate (a chunk every 10 steps) and reset capacity.
-    cfg = E.env_preset("tiny", lidar=lidar.LidarConfig(), curriculum=E.CurriculumConfig(),
-                       privileged_obs=False, pool_size=48, pool_refresh=8,
-                       pool_refresh_interval=10, reset_capacity=0.0625)
-    sizes = sizes or [4, 8]
-    steps = steps or 4
-  else:
-    cfg = E.env_preset("paper")
-    sizes = sizes or [1024, 4096, 8192, 16384]
-    steps = steps or 20
+    return E.env_preset("tiny", lidar=lidar.LidarConfig(), curriculum=E.CurriculumConfig(),
+                        privileged_obs=False, pool_size=48, pool_refresh=8,
+                        pool_refresh_interval=10, reset_capacity=0.0625)
+  return E.env_preset("paper")
+
+
+def _sizes_steps(quick: bool, sizes, steps):
+  """The sweep's sizes and timed steps per call, defaults filled in (``run``
+  and ``precompile_sizes`` must agree: the steps are part of the program)."""
+  if quick:
+    return sizes or [4, 8], steps or 4
+  return sizes or [1024, 4096, 8192, 16384], steps or 20
+
+
+def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 100,
+                     variants=VARIANTS, timeout_s: float = 900.0) -> dict:
+  """Run ``precompile`` for every size at once, one subprocess each (the
+  persistent cache, ``MJX_LOCO_JAX_CACHE``, is where they meet ``measure``).
+  Returns each size's compile times (or its error) and the wall time."""
+  import subprocess
+  check_variants(variants)
+  if not os.environ.get(jax_cache.ENV_VAR):
+    raise ValueError(f"precompiling needs the persistent cache: set {jax_cache.ENV_VAR}=DIR")
+  sizes, steps = _sizes_steps(quick, sizes, steps)
+  t0 = time.perf_counter()
+  cmd = [sys.executable, os.path.abspath(__file__), "--compile-only", "--episode-length",
+         str(episode_length), "--variants", ",".join(variants), "--steps", str(steps)] + (
+         ["--quick"] if quick else [])
+  procs = [(n, subprocess.Popen(cmd + ["--sizes", str(n)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)) for n in sizes]
+  rows = []
+  for n, proc in procs:
+    try:
+      stdout, stderr = proc.communicate(timeout=max(1.0, timeout_s - (time.perf_counter() - t0)))
+    except subprocess.TimeoutExpired:
+      proc.kill()
+      rows.append(dict(num_envs=n, error=f"not compiled within {timeout_s} s"))
+      continue
+    lines = [l for l in stdout.splitlines() if l.startswith("{")]
+    rows.append(json.loads(lines[-1]) if proc.returncode == 0 and lines else
+                dict(num_envs=n, error=stderr[-1500:]))
+  return dict(rows=rows, wall_s=round(time.perf_counter() - t0, 1), processes=len(procs))
+
+
+def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100,
+        repeats: int = 3, variants=VARIANTS, save=None) -> None:
+  """Fill ``report`` (the gpu_suite section dict); see the module doc."""
+  cfg = _config(quick)
+  sizes, steps = _sizes_steps(quick, sizes, steps)
   check_variants(variants)  # before the loop, whose errors are recorded per size
   report["device"] = str(jax.devices()[0])
   report["preset"] = "tiny grid/physics, paper lidar/pool" if quick else "paper"
@@ -193,11 +278,23 @@ def main(argv=None):
                       "alone, pool_only adds the task pool's upkeep, resets the fresh-task "
                       "auto-reset too (each variant compiles on its own)")
   p.add_argument("--json", default=None, help="write the report here (after every size)")
+  p.add_argument("--compile-only", action="store_true",
+                 help="compile each size's programs into the persistent cache "
+                      "(MJX_LOCO_JAX_CACHE=DIR) and print their compile times; time nothing")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else None
+  jax_cache.enable_from_env()
+  variants = tuple(args.variants.split(","))
+  if args.compile_only:
+    sizes, steps = _sizes_steps(args.quick, sizes, args.steps)
+    rows = [precompile(_config(args.quick), n, steps, args.episode_length, variants)
+            for n in sizes]
+    for row in rows:
+      print(json.dumps(dict(kind="env_precompile", **row)), flush=True)
+    return rows
   report = {}
   run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats,
-      tuple(args.variants.split(",")), save=lambda: bench_util.write_report(report, args.json))
+      variants, save=lambda: bench_util.write_report(report, args.json))
   bench_util.write_report(report, args.json)
   return report
 

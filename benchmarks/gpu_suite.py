@@ -16,6 +16,11 @@ Sections (each a key of the JSON report, also printed as one JSON line each):
             --peer-ppo its own Go1 PPO training throughput.
 Physics steps/s counts one environment advancing one physics step; simulated
 seconds per second is physics steps/s times the physics timestep.
+
+With MJX_LOCO_JAX_CACHE=DIR the persistent compilation cache is on, and
+--precompile-env compiles the env section's sizes in parallel subprocesses
+first (compilation is most of a GPU sweep's time), then times them one at a
+time from the cache.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import jax  # noqa: E402
 import bench_util  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from mjx_loco import robot  # noqa: E402
+from mjx_loco import jax_cache, robot  # noqa: E402
 from mjx_loco.heightfield import GridConfig, encode  # noqa: E402
 
 
@@ -229,6 +234,10 @@ def main(argv=None):
                       "scan costs (no tuning sweep or comparison casts)")
   p.add_argument("--env-variants", default=None,
                  help="env section: comma-separated subset of plain,pool_only,resets")
+  p.add_argument("--precompile-env", action="store_true",
+                 help="env section: compile every size at once in parallel subprocesses "
+                      "into the persistent cache (needs MJX_LOCO_JAX_CACHE=DIR), then time "
+                      "the sizes one after the other from the cache")
   p.add_argument("--out", default=None, help="write the JSON report here")
   args = p.parse_args(argv)
   sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
@@ -238,9 +247,16 @@ def main(argv=None):
   if env_variants is not None and "env" in sections:
     import gpu_env  # bad variants fail here, before any section compiles
     gpu_env.check_variants(env_variants)
+  if args.precompile_env and "env" not in sections:
+    raise ValueError(f"--precompile-env needs the env section: sections={args.sections!r}")
+  if args.precompile_env and not os.environ.get(jax_cache.ENV_VAR):
+    raise ValueError(f"--precompile-env needs the persistent cache: {jax_cache.ENV_VAR} is "
+                     "unset (set it to a directory)")
+  jax_cache.enable_from_env()  # opt-in, as for training: MJX_LOCO_JAX_CACHE=DIR
   report = dict(device=str(jax.devices()[0]), jax=jax.__version__,
                 date=time.strftime("%Y-%m-%d %H:%M:%S"), quick=args.quick, sizes=sizes,
-                git=_git_rev(), command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
+                git=_git_rev(), compile_cache=os.environ.get(jax_cache.ENV_VAR) or None,
+                command=" ".join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:])))
   print(json.dumps({k: report[k] for k in ("device", "jax", "date", "git")}), flush=True)
 
   def save():  # after every section: a command cut off at its time limit keeps what it measured
@@ -264,6 +280,12 @@ def main(argv=None):
   if "env" in sections:
     # the env section sweeps --sizes when given (its own default otherwise)
     env_kwargs = {"variants": list(env_variants)} if env_variants else {}
+    if args.precompile_env:
+      import gpu_env
+      pre = gpu_env.precompile_sizes(args.quick, sizes if args.sizes else None, **env_kwargs)
+      report["env_precompile"] = pre
+      print(json.dumps(dict(kind="env_precompile", **pre)), flush=True)
+      save()
     run_optional(report, args.quick, "gpu_env", "env",
                  sizes=sizes if args.sizes else None, **env_kwargs)
     save()

@@ -121,3 +121,37 @@ def test_lidar_share_uses_the_paper_row_at_the_scans_env_count():
   assert gpu_suite.lidar_share(dict(lidar=scan, physics=physics[:2])) is None
   assert gpu_suite.lidar_share(dict(physics=physics)) is None
   assert gpu_suite.lidar_share(dict(lidar=dict(num_envs=4, error="x"), physics=physics)) is None
+
+
+def test_precompile_env_needs_the_cache_and_the_env_section(monkeypatch):
+  with pytest.raises(ValueError, match="env section"):
+    gpu_suite.main(["--quick", "--sections", "lidar", "--precompile-env"])
+  monkeypatch.setenv("MJX_LOCO_JAX_CACHE", "")
+  with pytest.raises(ValueError, match="MJX_LOCO_JAX_CACHE"):
+    gpu_suite.main(["--quick", "--sections", "env", "--precompile-env"])
+  import gpu_env
+  with pytest.raises(ValueError, match="MJX_LOCO_JAX_CACHE"):
+    gpu_env.precompile_sizes(True, [2])
+
+
+def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
+  """``precompile_sizes`` compiles a size in a subprocess; a later process
+  timing the same size loads every program from the cache (it writes no new
+  entry) and its row names the cache."""
+  import subprocess
+  import gpu_env
+  cache = tmp_path / "cache"
+  monkeypatch.setenv("MJX_LOCO_JAX_CACHE", str(cache))
+  pre = gpu_env.precompile_sizes(True, [2], variants=("plain",))
+  assert pre["processes"] == 1 and "error" not in pre["rows"][0], pre
+  assert pre["rows"][0]["num_envs"] == 2 and pre["rows"][0]["plain_compile_s"] > 0
+  entries = sorted(os.listdir(cache))
+  assert entries  # the reset and the scan compile for over a second each on CPU
+  out = tmp_path / "env.json"
+  proc = subprocess.run([sys.executable, gpu_env.__file__, "--quick", "--sizes", "2", "--variants",
+                         "plain", "--repeats", "1", "--json", str(out)],
+                        capture_output=True, text=True)
+  assert proc.returncode == 0, proc.stderr[-2000:]
+  row = json.loads(out.read_text())["rows"][0]
+  assert row["compile_cache"] == str(cache) and row["plain"]["env_steps_per_s"] > 0
+  assert sorted(os.listdir(cache)) == entries  # every compile was a cache hit
