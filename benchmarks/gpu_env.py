@@ -206,12 +206,20 @@ def _sizes_steps(quick: bool, sizes, steps):
   return sizes or [1024, 4096, 8192, 16384], steps or 20
 
 
+def _read_and_close(f) -> str:
+  f.seek(0)
+  text = f.read()
+  f.close()
+  return text
+
+
 def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 100,
                      variants=VARIANTS, timeout_s: float = 900.0) -> dict:
   """Run ``precompile`` for every size at once, one subprocess each (the
   persistent cache, ``MJX_LOCO_JAX_CACHE``, is where they meet ``measure``).
   Returns each size's compile times (or its error) and the wall time."""
   import subprocess
+  import tempfile
   check_variants(variants)
   if not os.environ.get(jax_cache.ENV_VAR):
     raise ValueError(f"precompiling needs the persistent cache: set {jax_cache.ENV_VAR}=DIR")
@@ -220,19 +228,27 @@ def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 
   cmd = [sys.executable, os.path.abspath(__file__), "--compile-only", "--episode-length",
          str(episode_length), "--variants", ",".join(variants), "--steps", str(steps)] + (
          ["--quick"] if quick else [])
-  procs = [(n, subprocess.Popen(cmd + ["--sizes", str(n)], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)) for n in sizes]
+  # Output goes to files, not pipes: read one process at a time, the others'
+  # full pipes (XLA's logs on stderr) would stall their compiles until read.
+  procs = []
+  for n in sizes:
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    procs.append((n, out, err, subprocess.Popen(cmd + ["--sizes", str(n)], stdout=out,
+                                                stderr=err, text=True)))
   rows = []
-  for n, proc in procs:
+  for n, out, err, proc in procs:
+    killed = ""
     try:
-      stdout, stderr = proc.communicate(timeout=max(1.0, timeout_s - (time.perf_counter() - t0)))
+      proc.wait(timeout=max(1.0, timeout_s - (time.perf_counter() - t0)))
     except subprocess.TimeoutExpired:
       proc.kill()
-      rows.append(dict(num_envs=n, error=f"not compiled within {timeout_s} s"))
-      continue
+      proc.wait()
+      killed = f"not compiled within {timeout_s} s (killed); "
+    stdout, stderr = (_read_and_close(f) for f in (out, err))
+    stderr = killed + stderr[-1500:]
     lines = [l for l in stdout.splitlines() if l.startswith("{")]
     rows.append(json.loads(lines[-1]) if proc.returncode == 0 and lines else
-                dict(num_envs=n, error=stderr[-1500:]))
+                dict(num_envs=n, error=stderr))
   return dict(rows=rows, wall_s=round(time.perf_counter() - t0, 1), processes=len(procs))
 
 

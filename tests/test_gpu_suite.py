@@ -155,3 +155,12 @@ def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
   row = json.loads(out.read_text())["rows"][0]
   assert row["compile_cache"] == str(cache) and row["plain"]["env_steps_per_s"] > 0
   assert sorted(os.listdir(cache)) == entries  # every compile was a cache hit
+
+
+def test_precompile_that_overruns_its_time_is_killed_and_reported(tmp_path, monkeypatch):
+  import gpu_env
+  monkeypatch.setenv("MJX_LOCO_JAX_CACHE", str(tmp_path / "cache"))
+  pre = gpu_env.precompile_sizes(True, [2, 3], variants=("plain",), timeout_s=1.0)
+  assert [r["num_envs"] for r in pre["rows"]] == [2, 3]
+  for r in pre["rows"]:   # starting and compiling an MJX env takes far longer than 1 s
+    assert r["error"].startswith("not compiled within 1.0 s (killed)"), r
