@@ -3,6 +3,7 @@ and among obstacles, PMTG (the full policy) vs reactive where both runs exist.
 
     python experiments/foot_heights.py                 # runs/tables/gpu: full_seed0 (+ reactive_seed0)
     python experiments/foot_heights.py --smoke         # toy scale on CPU (trains the tiny full run if missing)
+    python experiments/foot_heights.py --run experiments/results/gpu_fast_2026-12-14 --baseline
 
 Reads the run directories of ``experiments/table3.py`` (``full_seed<k>``
 and, if present, ``reactive_seed<k>`` in --runs-dir; ``tables.load_run``),
@@ -14,6 +15,13 @@ under them (``NavEnv.foot_heights``, the quantity ``rollout``'s
 (success, fall, out of bounds, time limit). Both policies get the same
 tasks; each runs in its own run's environment (training model) at the
 evaluation physics (--eval-physics: paper = 1 kHz, run = the run's own).
+
+``--run [LABEL=]DIR`` (repeatable) traces ANY run directories instead of
+table3's (a ``python -m mjx_loco.train`` output, a committed results folder
+holding ``policy/``, a table run: ``tables.load_any_run``), each a panel row
+named LABEL (default: the folder's base name). ``--baseline`` adds the
+open-loop PMTG trot (zero residuals, blind to the target) in the first
+policy's environment on the same tasks: the gait the policy starts from.
 
 Writes --out (PNG: one panel per policy and terrain, the four feet over
 time, the outcome in the title) and the same path with .json: the traces,
@@ -42,6 +50,7 @@ FEET = ("FR", "FL", "RR", "RL")
 POLICY_ROWS = (("full", "PMTG (full)"), ("reactive", "reactive (no PMTG)"))
 SMOKE_SECONDS = 0.1
 OUTCOMES = ("success", "fall", "out_of_bounds", "timeout", "nonfinite")
+BASELINE = "open-loop TG"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +64,8 @@ class FootConfig:
   difficulty: Optional[float] = None
   eval_physics: str = "paper"
   smoke: bool = False
+  runs: tuple = ()          # ((label, run_dir), ...): traced instead of runs_dir's
+  baseline: bool = False    # add the open-loop TG row
 
   def __post_init__(self):
     for name in ("runs_dir", "out"):
@@ -72,6 +83,20 @@ class FootConfig:
       raise tables._err("difficulty", self.difficulty, "range is [0, 1] (or None: the run's)")
     if self.eval_physics not in tables.EVAL_PHYSICS:
       raise tables._err("eval_physics", self.eval_physics, f"values are {tables.EVAL_PHYSICS}")
+    if not (isinstance(self.runs, tuple)
+            and all(isinstance(r, tuple) and len(r) == 2 and all(isinstance(x, str) and x
+                                                               for x in r) for r in self.runs)):
+      raise tables._err("runs", self.runs, "a tuple of (label, run directory) string pairs")
+    labels = [label for label, _ in self.runs]
+    if len(set(labels)) != len(labels) or BASELINE in labels:
+      raise tables._err("runs", self.runs, f"distinct labels, none of them {BASELINE!r}")
+    for _, path in self.runs:
+      if not os.path.isdir(path):
+        raise tables._err("runs", self.runs, f"existing run directories ({path!r} is not one)")
+    if self.runs and self.smoke:
+      raise tables._err("runs", self.runs, "() with smoke=True (the toy run is table3's)")
+    if not isinstance(self.baseline, bool):
+      raise tables._err("baseline", self.baseline, "True or False")
 
 
 _TRACE_CACHE: dict = {}
@@ -79,6 +104,7 @@ _TRACE_CACHE: dict = {}
 
 def _make_trace(env, policy, num_steps: int):
   import jax
+  from mjx_loco import rollout
 
   def run(params, key, tasks):
     n = tasks.family.shape[0]
@@ -87,7 +113,7 @@ def _make_trace(env, policy, num_steps: int):
 
     def body(state, k):
       feet = env.foot_heights(state)   # at the state this step's action is chosen in
-      action = policy(params, state.obs, k, deterministic=True)
+      action = rollout.act(policy, params, state.obs, k, True)
       nstate = env.step_batch(state, action)
       out = {"feet": feet, "done": nstate.done}
       out.update({m: nstate.metrics[m] for m in ("tcr",) + OUTCOMES})
@@ -169,25 +195,33 @@ def run(fc: FootConfig, argv: Sequence[str] = ()) -> dict:
   import jax
   from mjx_loco import robot, rollout
   from mjx_loco.env import NavEnv
-  full_dir = os.path.join(fc.runs_dir, f"full_seed{fc.seed}")
-  if fc.smoke:
-    _ensure_smoke_run(fc)
-  if not os.path.isdir(os.path.join(full_dir, "policy")):
-    raise ValueError(f"runs_dir={fc.runs_dir!r} is invalid: no trained full run in {full_dir} "
-                     "(accepted: a --runs-dir of experiments/table3.py; run it first)")
   loaded = {}
-  for row_id, label in POLICY_ROWS:
-    path = os.path.join(fc.runs_dir, f"{row_id}_seed{fc.seed}")
-    if os.path.isdir(os.path.join(path, "policy")):
-      loaded[label] = (path,) + tables.load_run(path)
+  if fc.runs:
+    for label, path in fc.runs:
+      loaded[label] = (path,) + tables.load_any_run(path)
+  else:
+    full_dir = os.path.join(fc.runs_dir, f"full_seed{fc.seed}")
+    if fc.smoke:
+      _ensure_smoke_run(fc)
+    if not os.path.isdir(os.path.join(full_dir, "policy")):
+      raise ValueError(f"runs_dir={fc.runs_dir!r} is invalid: no trained full run in "
+                       f"{full_dir} (accepted: a --runs-dir of experiments/table3.py; run it "
+                       "first, or name run directories with --run)")
+    for row_id, label in POLICY_ROWS:
+      path = os.path.join(fc.runs_dir, f"{row_id}_seed{fc.seed}")
+      if os.path.isdir(os.path.join(path, "policy")):
+        loaded[label] = (path,) + tables.load_run(path)
   tasks = None
   traces, runs = {}, {}
+  first_env = None
   for label, (path, run_, params, manifest) in loaded.items():
     cfg = run_.cfg.env
     if fc.eval_physics == "paper":
       cfg = dataclasses.replace(cfg, physics=robot.physics_preset("paper"))
     env = run_.env if cfg == run_.env.config else NavEnv(cfg)
     if tasks is None:
+      # the first policy's terrain config draws the tasks every row is traced on
+      first_env = env
       tasks, _ = rollout.evaluation_tasks(env, jax.random.PRNGKey(fc.seed), 1,
                                           families=list(TERRAINS), difficulty=fc.difficulty)
     n = max(1, int(round(fc.seconds / env.config.control_dt)))
@@ -195,10 +229,20 @@ def run(fc: FootConfig, argv: Sequence[str] = ()) -> dict:
     traces[label] = dict(zip(TERRAINS, eps))
     runs[label] = {"run_dir": path, "manifest": manifest,
                    "physics_hz": round(1 / env.config.physics.physics_dt)}
-  dt = next(iter(loaded.values()))[1].env.config.control_dt
-  title = ("Foot heights (toe above terrain), PMTG vs reactive" if len(traces) > 1 else
-           "Foot heights (toe above terrain), " + next(iter(traces))) + \
-      (" (smoke: toy run)" if fc.smoke else "")
+  if fc.baseline:
+    tg, tg_params = rollout.open_loop_policy(first_env)
+    n = max(1, int(round(fc.seconds / first_env.config.control_dt)))
+    eps = trace(first_env, tg, tg_params, tasks, jax.random.PRNGKey(fc.seed), n)
+    traces[BASELINE] = dict(zip(TERRAINS, eps))
+    runs[BASELINE] = {"run_dir": None, "manifest": None,
+                      "physics_hz": round(1 / first_env.config.physics.physics_dt)}
+  dt = first_env.config.control_dt
+  if fc.runs:
+    title = "Foot heights (toe above terrain): " + ", ".join(traces)
+  else:
+    title = ("Foot heights (toe above terrain), PMTG vs reactive" if len(loaded) > 1 else
+             "Foot heights (toe above terrain), " + next(iter(traces))) + \
+        (" (smoke: toy run)" if fc.smoke else "")
   plot(traces, dt, fc.out, title)
   result = {"traces": traces, "runs": runs, "terrains": list(TERRAINS), "feet": list(FEET),
             "dt": dt, "config": dataclasses.asdict(fc),
@@ -232,6 +276,14 @@ def make_parser():
                  help="PNG to write (a .json of the traces beside it; default "
                       "experiments/results/foot_heights_PRESET.png; --smoke: "
                       "runs/tables/smoke/foot_heights.png)")
+  p.add_argument("--run", action="append", default=[], metavar="[LABEL=]DIR",
+                 help="trace this run directory instead of --runs-dir's table3 runs (a "
+                      "mjx_loco.train --out DIR, a committed results folder holding policy/, a "
+                      "table run); repeatable; LABEL names its panel row (default: the "
+                      "folder's base name)")
+  p.add_argument("--baseline", action="store_true",
+                 help="add the open-loop TG (zero residuals) in the first policy's "
+                      "environment on the same tasks")
   p.add_argument("--smoke", action="store_true",
                  help="toy scale on CPU: the tiny full run of table3.py --smoke (trained if "
                       f"missing), a {SMOKE_SECONDS} s trace")
@@ -254,12 +306,23 @@ def config_from_args(args) -> FootConfig:
                                                              else 5.0),
       difficulty=args.difficulty,
       eval_physics=args.eval_physics or ("paper" if preset == "gpu" else "run"),
-      smoke=bool(args.smoke))
+      smoke=bool(args.smoke), runs=tuple(_parse_run(r) for r in args.run),
+      baseline=bool(args.baseline))
+
+
+def _parse_run(text: str) -> tuple:
+  """'LABEL=DIR' or 'DIR' (label: the folder's base name)."""
+  label, sep, path = text.partition("=")
+  if not sep:
+    label, path = os.path.basename(os.path.normpath(text)), text
+  return label.strip(), path
 
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:
   argv = list(sys.argv[1:] if argv is None else argv)
   fc = config_from_args(make_parser().parse_args(argv))
+  from mjx_loco import jax_cache
+  jax_cache.enable_from_env()
   return run(fc, argv)
 
 

@@ -78,7 +78,7 @@ def evaluate_dirs(run_dirs: Sequence[str], per_scene: int, eval_physics: str = "
   key = jax.random.PRNGKey(tables.EVAL_SEED)
   first_env = None
   for name, path in zip(names, run_dirs):
-    run, params = _load(path)
+    run, params, _ = tables.load_any_run(path)
     ecfg = tables.scene_env_config(run.cfg, eval_physics)
     tasks, labels, note, _ = tables.scene_tasks(ecfg.terrain, per_scene)
     env = NavEnv(ecfg)
@@ -102,16 +102,6 @@ def evaluate_dirs(run_dirs: Sequence[str], per_scene: int, eval_physics: str = "
     if verbose:
       _print_row(BASELINE, rows[BASELINE])
   return rows
-
-
-def _load(path: str):
-  """(Run, params): a table run from its manifest (its config is not
-  ``make_config``'s alone), any other from its recipe (``train.load_policy``)."""
-  from mjx_loco import train
-  if os.path.exists(os.path.join(path, tables.RUN_MANIFEST)):
-    run, params, _ = tables.load_run(path)
-    return run, params
-  return train.load_policy(path)
 
 
 def _row(res, wall, cap, note, ecfg, path) -> dict:

@@ -304,6 +304,19 @@ def load_run(path: str):
   return run, params, m
 
 
+def load_any_run(path: str):
+  """(Run, params, manifest or None) of ANY run directory holding an exported
+  policy or a checkpoint: a table run is rebuilt from its manifest (its
+  config is not ``make_config``'s alone), any other (``python -m
+  mjx_loco.train --out DIR``, a committed results folder) from its recipe
+  (``train.load_policy``)."""
+  from mjx_loco import train
+  if os.path.exists(os.path.join(path, RUN_MANIFEST)):
+    return load_run(path)
+  run, params = train.load_policy(path)
+  return run, params, None
+
+
 def plan(exp: ExperimentConfig) -> dict:
   """(row id, seed) -> status for every run; raises before anything compiles."""
   return {(r.run_id, s): run_status(run_dir(exp, r, s), exp_run_config(exp, r, s))

@@ -260,7 +260,7 @@ def _make_episode(env, policy):
 
   def chunk(params, state, key):
     def body(state, k):
-      action = rollout._act(policy, params, state.obs, k, True)
+      action = rollout.act(policy, params, state.obs, k, True)
       ns = env.step_batch(state, action)
       d = ns.pipeline_state
       out = dict(qpos=d.qpos[0], mocap=d.mocap_pos[0], done=ns.done[0] > 0,

@@ -71,7 +71,9 @@ def _accepts_deterministic(policy: Policy) -> bool:
     return False
 
 
-def _act(policy: Policy, params, obs, key, deterministic: Optional[bool]):
+def act(policy: Policy, params, obs, key, deterministic: Optional[bool]):
+  """One batch of actions; ``deterministic`` goes only to a policy that takes it
+  (None: the policy's own default)."""
   if deterministic is not None and _accepts_deterministic(policy):
     return policy(params, obs, key, deterministic=deterministic)
   return policy(params, obs, key)
@@ -171,7 +173,7 @@ def _make_rollout(env: NavEnv, policy: Policy, num_envs: int, num_steps: int, re
     state = wrapped.reset(jax.random.split(k_reset, num_envs))
 
     def body(state, k):
-      action = _act(policy, params, state.obs, k, None)
+      action = act(policy, params, state.obs, k, None)
       nstate = wrapped.step(state, action)
       out = dict(done=nstate.done, episode_metrics=nstate.info["episode_metrics"],
                  record=_records(env, state, action, nstate, record))
@@ -273,7 +275,7 @@ def _make_eval(env: NavEnv, policy: Policy, num_envs: int, max_steps: int,
     def body(carry):
       state, latched, finished, t, key = carry
       key, k = jax.random.split(key)
-      action = _act(policy, params, state.obs, k, deterministic)
+      action = act(policy, params, state.obs, k, deterministic)
       nstate = env.step_batch(state, action, max_steps)
       new = (nstate.done > 0) & ~finished
       values = dict(nstate.metrics, length=nstate.info["steps"].astype(jnp.float32))

@@ -96,6 +96,19 @@ def test_foot_heights_bad_flags(argv, text, no_training, tmp_path):
   assert text in str(e.value)
 
 
+def test_foot_heights_bad_run_flags(no_training, tmp_path):
+  (tmp_path / "a").mkdir()
+  cases = [(["--run", str(tmp_path / "absent")], "is not one"),
+           (["--run", f"x={tmp_path / 'a'}", "--run", f"x={tmp_path / 'a'}"], "distinct labels"),
+           (["--run", f"open-loop TG={tmp_path / 'a'}"], "distinct labels"),
+           (["--run", f"={tmp_path / 'a'}"], "runs="),
+           (["--smoke", "--run", str(tmp_path / "a")], "smoke=True")]
+  for argv, text in cases:
+    with pytest.raises(ValueError, match="runs=") as e:
+      foot_heights.main(argv + ["--out", str(tmp_path / "f.png")])
+    assert text in str(e.value), (argv, str(e.value))
+
+
 def test_foot_heights_needs_a_trained_full_run(no_training, tmp_path):
   with pytest.raises(ValueError, match="no trained full run"):
     foot_heights.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "f.png"),
@@ -139,7 +152,7 @@ def test_help_documents_every_flag(capsys):
     foot_heights.main(["--help"])
   out = capsys.readouterr().out
   for flag in ("--runs-dir", "--preset", "--seed", "--seconds", "--difficulty",
-               "--eval-physics", "--out", "--smoke"):
+               "--eval-physics", "--out", "--smoke", "--run", "--baseline"):
     assert flag in out, flag
   with pytest.raises(SystemExit):
     scene_eval.main(["--help"])
@@ -321,6 +334,25 @@ def test_foot_heights_figure_and_traces(smoke):
     assert np.all(np.isfinite(h)) and np.all(np.abs(h) < 0.5)
     assert tr["outcome"] in foot_heights.OUTCOMES + ("running",)
   assert res["runs"]["PMTG (full)"]["run_dir"].endswith("full_seed0")
+
+
+def test_foot_heights_of_named_runs_with_the_tg_baseline(smoke, tmp_path):
+  """``--run LABEL=DIR`` traces any run directory: the smoke's full run under
+  another label gives the same traces as through --runs-dir (same tasks, key,
+  env); ``--baseline`` adds the open-loop TG on those tasks."""
+  full = str(smoke["runs"] / "full_seed0")
+  res = foot_heights.main(["--run", f"mine={full}", "--baseline", "--preset", "cpu",
+                           "--seconds", str(foot_heights.SMOKE_SECONDS),
+                           "--out", str(tmp_path / "f.png")])
+  assert list(res["traces"]) == ["mine", foot_heights.BASELINE]
+  assert res["traces"]["mine"] == smoke["feet"]["traces"]["PMTG (full)"]
+  assert res["runs"]["mine"]["run_dir"] == full
+  assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "f.json").exists()
+  for ter in foot_heights.TERRAINS:
+    tg = res["traces"][foot_heights.BASELINE][ter]
+    h = np.asarray(tg["foot_heights"])
+    assert h.shape == (tg["steps"], 4) and np.all(np.isfinite(h))
+    assert tg["foot_heights"] != res["traces"]["mine"][ter]["foot_heights"]
 
 
 def test_scene_eval_of_a_table_run_reproduces_its_table_episodes(smoke, tmp_path):

@@ -139,9 +139,9 @@ def test_policy_protocol_dispatch():
   def plain(params, obs, key):
     return jnp.ones((1, 2))
 
-  R._act(stochastic, None, {"x": jnp.zeros((1, 3))}, None, True)
+  R.act(stochastic, None, {"x": jnp.zeros((1, 3))}, None, True)
   assert seen["deterministic"] is True
-  np.testing.assert_array_equal(np.asarray(R._act(plain, None, {}, None, True)), 1.0)
+  np.testing.assert_array_equal(np.asarray(R.act(plain, None, {}, None, True)), 1.0)
 
   def make_inference_fn(params, deterministic):
     return lambda obs, key: (obs["proprio"] * (0.0 if deterministic else 1.0) + params, {})
