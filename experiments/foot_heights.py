@@ -211,19 +211,23 @@ def run(fc: FootConfig, argv: Sequence[str] = ()) -> dict:
       path = os.path.join(fc.runs_dir, f"{row_id}_seed{fc.seed}")
       if os.path.isdir(os.path.join(path, "policy")):
         loaded[label] = (path,) + tables.load_run(path)
-  tasks = None
-  traces, runs = {}, {}
-  first_env = None
+  envs = {}
   for label, (path, run_, params, manifest) in loaded.items():
     cfg = run_.cfg.env
     if fc.eval_physics == "paper":
       cfg = dataclasses.replace(cfg, physics=robot.physics_preset("paper"))
-    env = run_.env if cfg == run_.env.config else NavEnv(cfg)
-    if tasks is None:
-      # the first policy's terrain config draws the tasks every row is traced on
-      first_env = env
-      tasks, _ = rollout.evaluation_tasks(env, jax.random.PRNGKey(fc.seed), 1,
-                                          families=list(TERRAINS), difficulty=fc.difficulty)
+    envs[label] = run_.env if cfg == run_.env.config else NavEnv(cfg)
+  first_env = next(iter(envs.values()))
+  for label, env in envs.items():   # every row is traced on the first run's tasks
+    if env.config.grid != first_env.config.grid:
+      raise ValueError(f"runs={fc.runs!r} is invalid: {loaded[label][0]!r} has the terrain grid "
+                       f"{env.config.grid}, the first run {first_env.config.grid}; accepted: "
+                       "runs of one grid (one preset), traced on the same tasks")
+  tasks, _ = rollout.evaluation_tasks(first_env, jax.random.PRNGKey(fc.seed), 1,
+                                      families=list(TERRAINS), difficulty=fc.difficulty)
+  traces, runs = {}, {}
+  for label, (path, run_, params, manifest) in loaded.items():
+    env = envs[label]
     n = max(1, int(round(fc.seconds / env.config.control_dt)))
     eps = trace(env, run_.policy, params, tasks, jax.random.PRNGKey(fc.seed), n)
     traces[label] = dict(zip(TERRAINS, eps))

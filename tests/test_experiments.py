@@ -109,6 +109,20 @@ def test_foot_heights_bad_run_flags(no_training, tmp_path):
     assert text in str(e.value), (argv, str(e.value))
 
 
+def test_foot_heights_refuses_runs_of_different_grids(tmp_path, monkeypatch):
+  """The committed CPU (6 x 6 m) and GPU (12 x 12 m) policies cannot share
+  tasks: ValueError before anything is traced."""
+  repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+  def refuse(*a, **k):
+    raise AssertionError("traced despite different grids")
+  monkeypatch.setattr(foot_heights, "trace", refuse)
+  with pytest.raises(ValueError, match="runs of one grid"):
+    foot_heights.main(["--run", os.path.join(repo, "experiments/results/cpu_default_2026-12-14b"),
+                       "--run", os.path.join(repo, "experiments/results/gpu_fast_2026-12-14"),
+                       "--out", str(tmp_path / "f.png")])
+
+
 def test_foot_heights_needs_a_trained_full_run(no_training, tmp_path):
   with pytest.raises(ValueError, match="no trained full run"):
     foot_heights.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "f.png"),
