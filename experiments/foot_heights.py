@@ -225,30 +225,25 @@ def run(fc: FootConfig, argv: Sequence[str] = ()) -> dict:
                        "runs of one grid (one preset), traced on the same tasks")
   tasks, _ = rollout.evaluation_tasks(first_env, jax.random.PRNGKey(fc.seed), 1,
                                       families=list(TERRAINS), difficulty=fc.difficulty)
+  # (label, env, policy, params, run_dir, manifest) per traced row
+  rows = [(label, envs[label], run_.policy, params, path, manifest)
+          for label, (path, run_, params, manifest) in loaded.items()]
+  if fc.baseline:
+    rows.append((BASELINE, first_env) + rollout.open_loop_policy(first_env) + (None, None))
   traces, runs = {}, {}
-  for label, (path, run_, params, manifest) in loaded.items():
-    env = envs[label]
+  for label, env, policy, params, path, manifest in rows:
     n = max(1, int(round(fc.seconds / env.config.control_dt)))
-    eps = trace(env, run_.policy, params, tasks, jax.random.PRNGKey(fc.seed), n)
+    eps = trace(env, policy, params, tasks, jax.random.PRNGKey(fc.seed), n)
     traces[label] = dict(zip(TERRAINS, eps))
     runs[label] = {"run_dir": path, "manifest": manifest,
                    "physics_hz": round(1 / env.config.physics.physics_dt)}
-  if fc.baseline:
-    tg, tg_params = rollout.open_loop_policy(first_env)
-    n = max(1, int(round(fc.seconds / first_env.config.control_dt)))
-    eps = trace(first_env, tg, tg_params, tasks, jax.random.PRNGKey(fc.seed), n)
-    traces[BASELINE] = dict(zip(TERRAINS, eps))
-    runs[BASELINE] = {"run_dir": None, "manifest": None,
-                      "physics_hz": round(1 / first_env.config.physics.physics_dt)}
   dt = first_env.config.control_dt
-  if fc.runs:
-    title = "Foot heights (toe above terrain): " + ", ".join(traces)
-  else:
-    title = ("Foot heights (toe above terrain), PMTG vs reactive" if len(loaded) > 1 else
-             "Foot heights (toe above terrain), " + next(iter(traces))) + \
-        (" (smoke: toy run)" if fc.smoke else "")
+  # every traced row, the baseline too, named in the title
+  title = ("Foot heights (toe above terrain): " + " vs ".join(traces)
+           + (" (smoke: toy run)" if fc.smoke else ""))
   plot(traces, dt, fc.out, title)
-  result = {"traces": traces, "runs": runs, "terrains": list(TERRAINS), "feet": list(FEET),
+  result = {"title": title, "traces": traces, "runs": runs, "terrains": list(TERRAINS),
+            "feet": list(FEET),
             "dt": dt, "config": dataclasses.asdict(fc),
             "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
                       "command": list(sys.argv), "argv": list(argv), "date": tables._now()}}

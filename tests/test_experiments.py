@@ -101,7 +101,7 @@ def test_foot_heights_bad_run_flags(no_training, tmp_path):
   cases = [(["--run", str(tmp_path / "absent")], "is not one"),
            (["--run", f"x={tmp_path / 'a'}", "--run", f"x={tmp_path / 'a'}"], "distinct labels"),
            (["--run", f"open-loop TG={tmp_path / 'a'}"], "distinct labels"),
-           (["--run", f"={tmp_path / 'a'}"], "runs="),
+           (["--run", f"={tmp_path / 'a'}"], "string pairs"),   # empty label
            (["--smoke", "--run", str(tmp_path / "a")], "smoke=True")]
   for argv, text in cases:
     with pytest.raises(ValueError, match="runs=") as e:
@@ -340,6 +340,7 @@ def test_foot_heights_figure_and_traces(smoke):
   assert rgb.shape[0] > 200 and len(np.unique(rgb.reshape(-1, 3), axis=0)) > 20
   saved = json.load(open(smoke["dir"] / "feet.json"))
   assert list(saved["traces"]) == ["PMTG (full)"]   # no reactive run in this directory
+  assert saved["title"] == "Foot heights (toe above terrain): PMTG (full) (smoke: toy run)"
   assert saved["stamp"]["revision"] == tables.git_revision()
   for ter in foot_heights.TERRAINS:
     tr = saved["traces"]["PMTG (full)"][ter]
@@ -359,6 +360,7 @@ def test_foot_heights_of_named_runs_with_the_tg_baseline(smoke, tmp_path):
                            "--seconds", str(foot_heights.SMOKE_SECONDS),
                            "--out", str(tmp_path / "f.png")])
   assert list(res["traces"]) == ["mine", foot_heights.BASELINE]
+  assert res["title"] == "Foot heights (toe above terrain): mine vs open-loop TG"
   assert res["traces"]["mine"] == smoke["feet"]["traces"]["PMTG (full)"]
   assert res["runs"]["mine"]["run_dir"] == full
   assert (tmp_path / "f.png").stat().st_size > 0 and (tmp_path / "f.json").exists()
