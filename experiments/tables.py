@@ -339,9 +339,11 @@ def train_row_seed(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = T
             f"seed {seed}: {cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps -> {path}",
             flush=True)
     t0 = time.perf_counter()
+    # 'new': no checkpoint, so whatever a run killed before its first one
+    # left (metrics, events) is replaced
     summary = train.train(cfg, path, resume=path if status == "unfinished" else None,
                           progress=verbose and not exp.smoke, evaluate=False,
-                          max_minutes=exp.minutes)
+                          max_minutes=exp.minutes, overwrite=status == "new")
     wall = time.perf_counter() - t0
     before = _ledger(path)
     line = {"date": _now(), "wall_s": round(wall, 2), "from_status": status,

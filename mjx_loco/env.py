@@ -21,7 +21,13 @@ VmapWrapper + EpisodeWrapper + AutoResetWrapper. ``NavEnv.reset(rng)`` /
 ``NavEnv.step(state, action)`` are the single-environment Brax ``Env`` API
 (vmappable: Brax's own VmapWrapper works too, only slower, see LiDAR below);
 ``reset_batch`` / ``reset_from_tasks`` / ``step_batch`` are the batched
-forms that everything here uses.
+forms that everything here uses. Brax's EpisodeWrapper and AutoResetWrapper
+(``brax.envs.training.wrap``, what ``ppo.train`` uses without a
+``wrap_env_fn``) are refused when ``step`` is traced: the env counts its own
+steps (the EpisodeWrapper would add its count on top, halving the time
+limit) and the AutoResetWrapper restores only ``pipeline_state`` and
+``obs``, so the TG phase, the previous goal distance and the LiDAR history
+would run on into the next episode.
 
 OBSERVATION (a dict; ``observation_size`` gives the shapes)
 -----------------------------------------------------------
@@ -717,6 +723,7 @@ class NavEnv(Env):
 
   def step(self, state: State, action: jax.Array) -> State:
     """One environment (Brax API): vmappable, no auto-reset."""
+    _refuse_brax_episode_wrappers(state.info)
     return _squeeze(self.step_batch(_expand(state), jnp.asarray(action)[None]))
 
   def stand_action(self) -> np.ndarray:
@@ -1125,6 +1132,18 @@ class BatchEpisodeWrapper(Wrapper):
     info["episode_metrics"] = em
     info["episode_done"] = state.done
     return state.replace(info=info)
+
+
+def _refuse_brax_episode_wrappers(info: dict) -> None:
+  """A trace-time check of what Brax's wrappers leave in ``info``: the
+  AutoResetWrapper's ``first_obs``, and the EpisodeWrapper's float step
+  count (it replaces the env's int32 one at reset)."""
+  steps = info.get("steps")
+  if "first_obs" in info or (steps is not None and jnp.issubdtype(steps.dtype, jnp.floating)):
+    raise ValueError("env=NavEnv wrapped by Brax's EpisodeWrapper/AutoResetWrapper is invalid: "
+                     "they neither count its steps nor reset its per-episode state (TG phase, "
+                     "goal distance, LiDAR history); accepted: mjx_loco.env.wrap_for_training "
+                     "(ppo.train(..., wrap_env_fn=wrap_for_training)) or Brax's VmapWrapper alone")
 
 
 # ----------------------------------------------------------------------------

@@ -887,11 +887,58 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
   _check_schedule(schedule)
   if first_share is not None:
     _check_float("first_share", first_share, 0.0, 1.0, lo_open=True)
+  num_envs = np.shape(terrains)[0]
+  if num_envs > max_envs_per_cast(grid):
+    return _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level,
+                         window, schedule, terrains_t, first_share)
   hf, pyramids, rays, batch, norm = _batch_rays(terrains, grid, origins, directions, max_range,
                                                 pyramids, block_level, terrains_t)
   dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
                             block_level, window, schedule, first_share)
   return dist.reshape(batch) / norm, rounds.reshape(batch)
+
+
+# The batched cast addresses every env's heights in one flat array with
+# int32 indices (env * cells + cell): past 2**31 entries they would wrap and
+# read other envs' terrain (301 x 301 grids: from 23,704 envs on one device).
+_INDEX_LIMIT = 2 ** 31 - 1
+
+
+def max_envs_per_cast(grid: GridConfig) -> int:
+  """Most environments one flat batched cast addresses (int32 indices, with
+  a few rows of margin for the neighbour reads); more are cast in groups."""
+  cells = grid.nrow * grid.ncol
+  return max(1, (_INDEX_LIMIT - 4 * cells) // cells)
+
+
+def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level, window,
+                  schedule, terrains_t, first_share):
+  """The batched cast over equal groups of environments, one after the other
+  (``lax.map``), each small enough for int32 indices: the same distances."""
+  terrains = jnp.asarray(terrains, jnp.float32)
+  origins = jnp.asarray(origins, jnp.float32)
+  directions = jnp.broadcast_to(jnp.asarray(directions, jnp.float32), origins.shape)
+  num_envs = terrains.shape[0]
+  if origins.shape[0] != num_envs:
+    raise ValueError(f"origins shape {origins.shape} is invalid: accepted shapes are "
+                     f"({num_envs}, ..., 3), one leading entry per terrain")
+  limit = max_envs_per_cast(grid)
+  groups = next(g for g in range(2, num_envs + 1) if num_envs % g == 0 and num_envs // g <= limit)
+  if pyramids is None:
+    pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
+  split = lambda x: x.reshape((groups, num_envs // groups) + x.shape[1:])
+  parts = dict(terrains=split(terrains), origins=split(origins), directions=split(directions),
+               pyramids=jax.tree_util.tree_map(split, pyramids),
+               terrains_t=None if terrains_t is None else split(jnp.asarray(terrains_t)))
+
+  def one(p):
+    return raycast_heightfield_batch_stats(p["terrains"], grid, p["origins"], p["directions"],
+                                           max_range, p["pyramids"], block_level, window,
+                                           schedule, p["terrains_t"], first_share)
+
+  dist, rounds = jax.lax.map(one, parts)
+  merge = lambda x: x.reshape((num_envs,) + x.shape[2:])
+  return merge(dist), merge(rounds)
 
 
 def _batch_rays(terrains, grid, origins, directions, max_range, pyramids, block_level,

@@ -29,7 +29,8 @@ full state without terrains, which regenerate from task keys; ``--resume
 DIR`` continues a killed run to the same total steps), ``policy/`` (the
 final normaliser and policy parameters alone: small, ``load_policy(DIR)``
 reads it) and ``eval.json`` (deterministic evaluation before and after
-training, beside the open-loop TG).
+training, beside the open-loop TG). A new run into a directory that already
+holds a run is refused before anything compiles; ``--overwrite`` replaces it.
 """
 
 from __future__ import annotations
@@ -324,10 +325,50 @@ def _restore_env_state(run: "Run", stripped, template):
   return jax.pmap(run.train_env.restore_terrains, axis_name=ppo.AXIS)(full)
 
 
-def _log_line(it, state, metrics, wall, steps_per_s):
+# What a run writes into its directory (``clear_or_refuse`` deletes these).
+RUN_OUTPUTS = ("checkpoints", "policy", "tensorboard", "metrics.jsonl", "curve.png", "eval.json")
+
+
+def clear_or_refuse(out_dir: str, overwrite: bool) -> None:
+  """Before a new (not resumed) run into ``out_dir``: delete the outputs of
+  an earlier run there if ``overwrite``, else refuse with a ValueError."""
+  found = [name for name in RUN_OUTPUTS if os.path.exists(os.path.join(out_dir, name))]
+  if not found:
+    return
+  if not overwrite:
+    raise ValueError(
+        f"out_dir={out_dir!r} is invalid: it already holds a run ({', '.join(found)}); "
+        f"accepted: a directory without one, resume={out_dir!r} (--resume) to continue it, "
+        "or overwrite=True (--overwrite) to replace it")
+  import shutil
+  for name in found:
+    path = os.path.join(out_dir, name)
+    shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
+
+
+def check_devices(meta: dict, resume: str) -> None:
+  """A checkpoint holds the env state split over the devices it was written
+  with: resuming needs the same count (all processes together)."""
+  saved, now = meta.get("devices"), jax.device_count()
+  if saved is not None and int(saved) != now:
+    raise ValueError(f"resume={resume!r} is invalid: its checkpoint was written on {saved} "
+                     f"devices and {now} are visible now (accepted: the same device count, "
+                     "e.g. set CUDA_VISIBLE_DEVICES)")
+
+
+def _earlier_eval_start(out_dir: str) -> dict:
+  path = os.path.join(out_dir, "eval.json")
+  if not os.path.exists(path):
+    return {}
+  with open(path) as f:
+    earlier = json.load(f)
+  return {"eval_start": earlier["eval_start"]} if "eval_start" in earlier else {}
+
+
+def _log_line(it, env_steps, metrics, wall, steps_per_s):
   m = {k: float(np.asarray(v)[0]) for k, v in metrics.items()}
   eps = m.pop("episodes", 0.0)
-  line = {"iteration": it, "env_steps": int(np.asarray(state.env_steps)[0]), "wall_s": round(wall, 2),
+  line = {"iteration": it, "env_steps": int(env_steps), "wall_s": round(wall, 2),
           "steps_per_s": round(steps_per_s, 1), "episodes": eps}
   for k, v in m.items():
     if k.startswith("episode/"):
@@ -373,7 +414,7 @@ def evaluate_policy(run: Run, params, seed: int, envs_per_family: int) -> dict:
 def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress: bool = True,
           evaluate: bool = True, stop_after: Optional[int] = None,
           max_minutes: Optional[float] = None, evaluate_start: bool = True,
-          background_compile: bool = True) -> dict:
+          background_compile: bool = True, overwrite: bool = False) -> dict:
   """Run (or continue) training; returns a summary dict.
 
   ``stop_after`` ends the process-side loop after that many iterations of
@@ -387,10 +428,14 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   while the reset and the first evaluation compile (single-process runs;
   ``ppo.Trainer.compile_in_background``); False compiles it on its first
   call, as plain ``jax.pmap`` does (same numbers either way).
+  ``overwrite``: a new run into a directory that already holds one replaces
+  it (its ``RUN_OUTPUTS`` are deleted first). Without it that is a
+  ValueError: orbax skips every save whose step is not newer than the
+  directory's newest, so the old checkpoints and exported policy would
+  silently stay beside the new run's metrics.
   """
   if max_minutes is not None and not max_minutes > 0:
     raise ValueError(f"max_minutes={max_minutes!r} is invalid: accepted range is (0, inf)")
-  os.makedirs(out_dir, exist_ok=True)
   ckpt_dir = os.path.join(resume or out_dir, "checkpoints")
   start_it = 0
   if resume is not None:
@@ -402,7 +447,11 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     if checkpoint.config_fingerprint(meta["config"]) != checkpoint.config_fingerprint(cfg.to_json()):
       raise ValueError(f"resume={resume!r} is invalid: its checkpoint was written with another "
                        "configuration (accepted: the same preset, variant and flags)")
+    check_devices(meta, resume)
     out_dir = resume
+  else:
+    clear_or_refuse(out_dir, overwrite)
+  os.makedirs(out_dir, exist_ok=True)
 
   run = cached_run(cfg)
   t_compile = time.perf_counter()
@@ -418,6 +467,9 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     start_it = int(meta["iteration"])
 
   summary = {"config": cfg.to_json(), "out_dir": out_dir}
+  if start_it > 0:
+    # the evaluation before training ran in the first call: keep it
+    summary.update(_earlier_eval_start(out_dir))
   if evaluate and evaluate_start and start_it == 0 and cfg.eval_envs_per_family:
     summary["eval_start"] = evaluate_policy(run, run.trainer.policy_params(state), cfg.seed + 1,
                                             cfg.eval_envs_per_family)
@@ -435,8 +487,8 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     dt = time.perf_counter() - t0
     it += 1
     done_here += 1
-    line = _log_line(it, state, metrics, time.perf_counter() - wall0,
-                     cfg.ppo.steps_per_iteration / dt)
+    line = _log_line(it, it * cfg.ppo.steps_per_iteration, metrics,
+                     time.perf_counter() - wall0, cfg.ppo.steps_per_iteration / dt)
     if it == start_it + 1:
       line["first_iteration_includes_compile_s"] = round(time.perf_counter() - t_compile, 1)
     lines.append(line)
@@ -452,7 +504,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
       checkpoint.save(os.path.join(out_dir, "checkpoints"), it,
                       _checkpoint_tree(run, state, env_state),
                       {"iteration": it, "config": cfg.to_json(),
-                       "devices": run.trainer.num_devices})
+                       "devices": jax.device_count()})
     if stop_after is not None and done_here >= stop_after:
       break
     if out_of_time:
@@ -461,7 +513,9 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   if writer is not None:
     writer.close()
   summary["iterations"] = it
-  summary["env_steps"] = int(np.asarray(state.env_steps)[0])
+  # Counted on the host: the state's int32 counter wraps past 2**31 steps
+  # (about two hours at 300k env steps/s); Python ints do not.
+  summary["env_steps"] = it * cfg.ppo.steps_per_iteration
   summary["params"] = run.trainer.policy_params(state)
   if it >= cfg.num_iterations or "stopped_early" in summary:
     export_policy(run, summary["params"], out_dir, it,
@@ -589,6 +643,10 @@ def main(argv=None):
   p.add_argument("--out", default="runs/train", help="output directory")
   p.add_argument("--resume", default=None, metavar="DIR",
                  help="continue the run in DIR (same flags) to its total steps")
+  p.add_argument("--overwrite", action="store_true",
+                 help="replace a run already in --out (its checkpoints, policy, metrics, "
+                      "curve, TensorBoard events and eval.json are deleted first); without "
+                      "it a new run into such a directory is refused")
   p.add_argument("--unroll-length", type=int, default=None, help="policy steps per unroll")
   p.add_argument("--minibatches", type=int, default=None, help="minibatches per epoch")
   p.add_argument("--epochs", type=int, default=None, help="SGD passes over each batch")
@@ -627,7 +685,7 @@ def main(argv=None):
   summary = train(cfg, args.out, args.resume, progress=not args.no_progress,
                   evaluate=not args.no_eval, max_minutes=args.minutes,
                   evaluate_start=not args.no_eval_start,
-                  background_compile=not args.no_background_compile)
+                  background_compile=not args.no_background_compile, overwrite=args.overwrite)
   for key in ("eval_start", "eval_end"):
     if key in summary:
       print(key, json.dumps(summary[key], default=_json_default)[:2000])

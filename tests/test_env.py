@@ -124,6 +124,23 @@ def test_registered_with_brax():
   assert env.action_size == pmtg.action_size(env.config.pmtg) == 16
 
 
+def test_brax_episode_wrappers_are_refused(nav):
+  """Brax's own training wrappers (what ppo.train uses without wrap_env_fn)
+  would double-count the env's steps and carry its episode state over a
+  reset: refused when the step is traced; Brax's VmapWrapper alone works."""
+  from brax.envs.wrappers import training as brax_wrappers
+  keys = jax.random.split(jax.random.PRNGKey(0), 2)
+  action = jnp.zeros((2, nav.action_size))
+  for wrapped in (brax_wrappers.wrap(nav, episode_length=20),
+                  brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(nav), 20, 1)):
+    state = jax.eval_shape(wrapped.reset, keys)
+    with pytest.raises(ValueError, match="env=NavEnv wrapped by Brax's EpisodeWrapper"):
+      jax.eval_shape(wrapped.step, state, action)
+  plain = brax_wrappers.VmapWrapper(nav)
+  out = jax.eval_shape(plain.step, jax.eval_shape(plain.reset, keys), action)
+  assert out.reward.shape == (2,)
+
+
 def test_default_time_limit_is_d0_at_half_speed_twice_over():
   cfg = E.EnvConfig()
   assert cfg.max_time_limit_steps == math.ceil(2 * 8.0 / 0.5 / 0.01)   # 32 s at 100 Hz

@@ -355,6 +355,29 @@ def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, ba
   assert not compare(out, ref, tol=1e-5).any()
 
 
+def test_batches_past_int32_indices_are_cast_in_groups(agreement_data, batch_cast, monkeypatch):
+  """The flat batched cast indexes every env's heights with int32: past 2**31
+  entries (301 x 301 grids: 23,704 envs) it casts equal groups of envs one
+  after the other. With the limit lowered to a few terrains here, the groups
+  give the one-batch answers and round counts."""
+  cells = SMALL.nrow * SMALL.ncol
+  num_envs = agreement_data["hfield"].shape[0]
+  assert lidar.max_envs_per_cast(lidar.GridConfig()) == 23698   # 301 x 301, with the margin
+  monkeypatch.setattr(lidar, "_INDEX_LIMIT", 6 * cells)   # 2 envs per cast
+  assert lidar.max_envs_per_cast(SMALL) == 2 and num_envs == 5   # five groups of one
+  grouped = []
+  real = lidar._grouped_cast
+  monkeypatch.setattr(lidar, "_grouped_cast", lambda *a: grouped.append(1) or real(*a))
+  sub = slice(0, 1024)
+  o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
+  fn = jax.jit(lambda t, oo, dd: lidar.raycast_heightfield_batch_stats(t, SMALL, oo, dd, FAR))
+  dist, rounds = (np.asarray(x) for x in fn(agreement_data["hfield"], o, d))
+  assert grouped == [1]
+  ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
+  assert not compare(dist, ref_d, tol=1e-5).any()
+  np.testing.assert_array_equal(rounds, ref_r)
+
+
 def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
   """Round 1's compacted window (the default), its fallback when the buffer
   is too small (``first_share`` tiny: the uncompacted branch runs) and no

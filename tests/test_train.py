@@ -172,7 +172,7 @@ def test_cli_help_documents_every_flag(capsys):
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
-               "--physics", "--no-background-compile"):
+               "--physics", "--no-background-compile", "--overwrite"):
     assert flag in text
 
 
@@ -184,6 +184,15 @@ def test_cli_passes_the_background_compile_choice(monkeypatch):
   train.main(["--steps", "122880"])
   train.main(["--steps", "122880", "--no-background-compile"])
   assert seen == [True, False]
+
+
+def test_cli_passes_the_overwrite_choice(monkeypatch):
+  seen = []
+  monkeypatch.setattr(train, "train", lambda *a, **k: seen.append(k["overwrite"]) or
+                      {"env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880"])
+  train.main(["--steps", "122880", "--overwrite"])
+  assert seen == [False, True]
 
 
 def test_background_compile_off_starts_none(monkeypatch, tmp_path):
@@ -288,3 +297,51 @@ def test_no_eval_start_skips_only_the_first_evaluation(tmp_path, monkeypatch, fu
   assert calls == []
   train.train(CFG, str(tmp_path / "b"), progress=False, stop_after=1)
   assert len(calls) == 1   # before training; stopped after 1 iteration: no final one
+
+
+def test_new_run_into_a_run_directory_is_refused_or_replaces_it(full_run, tmp_path, monkeypatch):
+  """Orbax skips a save whose step is not newer than the directory's newest:
+  a second run into the same directory would keep the first run's policy
+  beside its own metrics. It is refused before anything compiles, and
+  ``overwrite=True`` replaces the old run."""
+  out, _ = full_run
+  monkeypatch.setattr(train, "cached_run", lambda cfg: pytest.fail("compiled before refusing"))
+  with pytest.raises(ValueError, match=r"out_dir=.*already holds a run \(checkpoints, policy"):
+    train.train(CFG, out, progress=False, evaluate=False)
+  monkeypatch.undo()
+  path = str(tmp_path / "again")
+  # one iteration each (a budget spent at once), policy exported at step 1 both times
+  first = train.train(CFG, path, progress=False, evaluate=False, max_minutes=1e-6)
+  other = dataclasses.replace(CFG, seed=7)
+  second = train.train(other, path, progress=False, evaluate=False, max_minutes=1e-6,
+                       overwrite=True)
+  assert any(not np.array_equal(a, b) for a, b in zip(_params(first), _params(second)))
+  _, loaded = train.load_policy(path, other)
+  for a, b in zip(jax.tree_util.tree_leaves(loaded), _params(second)):
+    np.testing.assert_array_equal(np.asarray(a), b)
+  lines = [json.loads(l) for l in open(os.path.join(path, "metrics.jsonl"))]
+  assert [l["iteration"] for l in lines] == [1]
+  assert len(os.listdir(os.path.join(path, "tensorboard"))) == 1   # the old events are gone
+
+
+def test_resume_keeps_the_evaluation_before_training(full_run, tmp_path, monkeypatch):
+  """A run stopped by its time budget and resumed: the resumed call's
+  eval.json still holds the first call's evaluation before training."""
+  calls = []
+  monkeypatch.setattr(train, "evaluate_policy",
+                      lambda *a, **k: calls.append(len(calls)) or {"call": len(calls) - 1})
+  out = str(tmp_path / "evals")
+  train.train(CFG, out, progress=False, max_minutes=1e-6)
+  assert json.load(open(os.path.join(out, "eval.json")))["eval_start"] == {"call": 0}
+  train.train(CFG, out, resume=out, progress=False)
+  saved = json.load(open(os.path.join(out, "eval.json")))
+  assert saved["eval_start"] == {"call": 0} and saved["eval_end"] == {"call": 2}
+  assert saved["iterations"] == 4
+
+
+def test_resume_on_another_device_count_is_refused():
+  now = jax.device_count()
+  train.check_devices({"devices": now}, "run")
+  train.check_devices({}, "run")   # checkpoints written before the count was saved
+  with pytest.raises(ValueError, match=f"resume='run' is invalid: .* {now + 1} devices and {now}"):
+    train.check_devices({"devices": now + 1}, "run")
