@@ -8,6 +8,12 @@ environment's task key on restore; and each environment's mjx.Data reduced to
 its state and inputs: the next physics step recomputes the rest), and a
 JSON-able ``meta`` dict (config, iteration, device count). ``latest_step``
 finds the newest complete one.
+
+Several processes (``jax.distributed``, one per host) each hold their own
+environments, so each writes its own directory (``process_dir``). Process 0
+writes orbax checkpoints as a single process does; orbax writes host (numpy)
+arrays from process 0 only, so processes 1.. write each step as an ``.npz``
+of the same flat leaves plus ``meta.json``, renamed into place when complete.
 """
 
 from __future__ import annotations
@@ -21,9 +27,66 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 
-def _manager(directory: str, max_to_keep: Optional[int] = 3) -> ocp.CheckpointManager:
-  options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-  return ocp.CheckpointManager(os.path.abspath(directory), options=options)
+_KEEP = 3
+
+
+def process_dir(directory: str) -> str:
+  """This process's checkpoint directory: ``directory`` itself for process 0
+  (and single-process runs), ``directory + '_process<k>'`` for process k."""
+  k = jax.process_index()
+  return directory if k == 0 else f"{directory.rstrip(os.sep)}_process{k}"
+
+
+def _own_files() -> bool:
+  """Whether this process writes its checkpoints as npz files (processes 1..)."""
+  return jax.process_index() > 0
+
+
+def _npz_steps(directory: str) -> list:
+  if not os.path.isdir(directory):
+    return []
+  return sorted(int(n) for n in os.listdir(directory)
+                if n.isdigit() and os.path.exists(os.path.join(directory, n, "meta.json")))
+
+
+def _npz_save(directory: str, step: int, host_tree: dict, meta: dict) -> None:
+  import shutil
+  final = os.path.join(directory, str(step))
+  tmp = final + ".tmp"
+  shutil.rmtree(tmp, ignore_errors=True)
+  os.makedirs(tmp)
+  np.savez(os.path.join(tmp, "state.npz"), **host_tree)
+  with open(os.path.join(tmp, "meta.json"), "w") as f:
+    json.dump(meta, f)
+  shutil.rmtree(final, ignore_errors=True)
+  os.replace(tmp, final)
+  for old in _npz_steps(directory)[:-_KEEP]:
+    shutil.rmtree(os.path.join(directory, str(old)))
+
+
+def _npz_step(directory: str, step: Optional[int]) -> int:
+  steps = _npz_steps(directory)
+  if step is None:
+    if not steps:
+      raise FileNotFoundError(f"no checkpoint in {directory}")
+    return steps[-1]
+  return step
+
+
+def _manager(directory: str, max_to_keep: Optional[int] = _KEEP) -> ocp.CheckpointManager:
+  if jax.process_count() == 1:
+    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
+    return ocp.CheckpointManager(os.path.abspath(directory), options=options)
+  # process 0 of several: it alone writes and reads this directory (the
+  # manager and both item handlers would otherwise wait for the others)
+  alone = ocp.options.MultiprocessingOptions(primary_host=0, active_processes={0},
+                                             barrier_sync_key_prefix="process0")
+  options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True,
+                                         multiprocessing_options=alone)
+  handlers = {"state": ocp.StandardCheckpointHandler(multiprocessing_options=alone),
+              "meta": ocp.JsonCheckpointHandler(multiprocessing_options=alone)}
+  return ocp.CheckpointManager(os.path.abspath(directory), options=options,
+                               item_handlers=handlers)
 
 
 def _flat(tree: Any) -> dict:
@@ -37,6 +100,8 @@ def _flat(tree: Any) -> dict:
 def save(directory: str, step: int, tree: Any, meta: dict) -> None:
   """Write ``tree`` (arrays) and ``meta`` (JSON) as checkpoint ``step``; waits for the write."""
   host_tree = _flat(tree)
+  if _own_files():
+    return _npz_save(directory, step, host_tree, meta)
   with _manager(directory) as mgr:
     mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(host_tree),
                                            meta=ocp.args.JsonSave(meta)))
@@ -46,11 +111,17 @@ def save(directory: str, step: int, tree: Any, meta: dict) -> None:
 def latest_step(directory: str) -> Optional[int]:
   if not os.path.isdir(directory):
     return None
+  if _own_files():
+    steps = _npz_steps(directory)
+    return steps[-1] if steps else None
   with _manager(directory) as mgr:
     return mgr.latest_step()
 
 
 def load_meta(directory: str, step: Optional[int] = None) -> dict:
+  if _own_files():
+    with open(os.path.join(directory, str(_npz_step(directory, step)), "meta.json")) as f:
+      return json.load(f)
   with _manager(directory) as mgr:
     step = mgr.latest_step() if step is None else step
     if step is None:
@@ -60,13 +131,18 @@ def load_meta(directory: str, step: Optional[int] = None) -> dict:
 
 def load(directory: str, like: Any, step: Optional[int] = None) -> tuple[Any, dict]:
   """Restore the pytree (shaped like ``like``) and meta of ``step`` (default: latest)."""
-  with _manager(directory) as mgr:
-    step = mgr.latest_step() if step is None else step
-    if step is None:
-      raise FileNotFoundError(f"no checkpoint in {directory}")
-    abstract = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _flat(like).items()}
-    out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                    meta=ocp.args.JsonRestore()))
+  if _own_files():
+    step = _npz_step(directory, step)
+    with np.load(os.path.join(directory, str(step), "state.npz")) as z:
+      out = {"state": {k: z[k] for k in z.files}, "meta": load_meta(directory, step)}
+  else:
+    with _manager(directory) as mgr:
+      step = mgr.latest_step() if step is None else step
+      if step is None:
+        raise FileNotFoundError(f"no checkpoint in {directory}")
+      abstract = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _flat(like).items()}
+      out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                      meta=ocp.args.JsonRestore()))
   leaves, treedef = jax.tree_util.tree_flatten(like)
   restored = [out["state"].get(f"{i:05d}", np.asarray(x)) for i, x in enumerate(leaves)]
   return jax.tree_util.tree_unflatten(treedef, restored), out["meta"]

@@ -149,8 +149,9 @@ from ``min_difficulty`` to ``max_difficulty``; the pool holds
 environment up a level when tcr >= ``promote_tcr``, down when tcr <
 ``demote_tcr`` (legged_gym style; ``curriculum_update``). The terrain
 config's ``schedule='sequential'`` trains one family at a time: the family is
-``terrain.sequential_family`` of the batch's environment-step count
-(``batch_step * num_envs``, counted per device), the pool is regenerated
+``terrain.sequential_family`` of the run's environment-step count
+(``batch_step * num_envs * replicas``: every device's batch steps together,
+``wrap_for_training(..., replicas=jax.device_count())``), the pool is regenerated
 whole when the family changes, so every task drawn from that step on is of
 the new family.
 
@@ -1183,10 +1184,12 @@ class FreshTaskAutoReset(Wrapper):
   scatter reset rounds and what the state carries.
   """
 
-  def __init__(self, env: BatchEpisodeWrapper):
+  def __init__(self, env: BatchEpisodeWrapper, replicas: int = 1):
     if not isinstance(env, BatchEpisodeWrapper):
       raise _err("env", env, "a BatchEpisodeWrapper (use wrap_for_training)")
+    _check_int("replicas", replicas, 1)
     super().__init__(env)
+    self.replicas = replicas
     nav = env.nav
     cfg = nav.config
     tc = cfg.terrain
@@ -1222,9 +1225,11 @@ class FreshTaskAutoReset(Wrapper):
 
     The terrain schedule counts environment steps; the clock here is the
     batch step (int32-safe for any run length), so its period is converted.
+    ``num_envs`` is this batch's; the run steps ``replicas`` such batches at
+    once (one per device), and the schedule counts all of their steps.
     """
     tc = self.nav.config.terrain
-    period = max(1, int(round(tc.sequential_steps_per_family / num_envs)))
+    period = max(1, int(round(tc.sequential_steps_per_family / (num_envs * self.replicas))))
     return tc.schedule == "sequential", period
 
   def sequential_index(self, pool: TaskPool, batch_step) -> jax.Array:
@@ -1497,8 +1502,12 @@ class FreshTaskAutoReset(Wrapper):
 
 
 def wrap_for_training(env: NavEnv, episode_length: Optional[int] = None, action_repeat: int = 1,
-                      randomization_fn: Optional[Callable] = None) -> FreshTaskAutoReset:
+                      randomization_fn: Optional[Callable] = None,
+                      replicas: int = 1) -> FreshTaskAutoReset:
   """Brax PPO's ``wrap_env_fn``: batched episodes with fresh-task auto-reset.
+
+  ``replicas``: how many such batches run at once (devices, all hosts
+  together): the sequential schedule's family period counts their steps.
 
   ``episode_length`` caps every episode's time limit (policy steps); the
   per-task limit of ``EnvConfig`` applies below it. ``action_repeat`` must be
@@ -1513,4 +1522,4 @@ def wrap_for_training(env: NavEnv, episode_length: Optional[int] = None, action_
   if randomization_fn is not None:
     raise ValueError("randomization_fn is not supported: domain randomisation is not "
                      "implemented in mjx_loco.env (accepted value: None)")
-  return FreshTaskAutoReset(BatchEpisodeWrapper(env, episode_length))
+  return FreshTaskAutoReset(BatchEpisodeWrapper(env, episode_length), replicas)

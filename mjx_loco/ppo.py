@@ -111,12 +111,17 @@ class Trainer:
     self.env, self.cfg, self.net_cfg = env, cfg, net_cfg
     self.devices = jax.local_devices()
     self.num_devices = len(self.devices)
-    if cfg.num_envs % self.num_devices:
+    # Several processes (jax.distributed, one per host): num_envs counts every
+    # process's environments, and each process steps its share.
+    self.num_processes, self.process_index = jax.process_count(), jax.process_index()
+    all_devices = self.num_devices * self.num_processes
+    if cfg.num_envs % all_devices:
       raise ValueError(f"num_envs={cfg.num_envs} is invalid: it must be a multiple of the "
-                       f"{self.num_devices} local devices")
-    if (cfg.num_envs // self.num_devices) % cfg.num_minibatches:
+                       f"{all_devices} devices ({self.num_processes} process(es) x "
+                       f"{self.num_devices} local)")
+    if (cfg.num_envs // all_devices) % cfg.num_minibatches:
       raise ValueError(f"num_minibatches={cfg.num_minibatches} is invalid: it must divide the "
-                       f"{cfg.num_envs // self.num_devices} environments per device")
+                       f"{cfg.num_envs // all_devices} environments per device")
     self.observation_size = observation_size
     self.extra_fields = tuple(extra_fields)
     self.network = networks.make_ppo_networks(observation_size, action_size,
@@ -209,9 +214,13 @@ class Trainer:
                           optimizer_state=self.optimizer.init(params),
                           env_steps=jnp.zeros((), jnp.int32),
                           key=key_train)
+    # Every device of every process gets its own slice of one split: a run
+    # over P processes x D devices steps the environments that one process
+    # with P x D devices would (the training state is replicated everywhere).
     env_keys = jax.random.split(key_env, self.cfg.num_envs).reshape(
-        (self.num_devices, -1, 2))
-    return state, env_keys
+        (self.num_processes * self.num_devices, -1, 2))
+    first = self.process_index * self.num_devices
+    return state, env_keys[first:first + self.num_devices]
 
   def init(self, seed: int):
     """Replicated training state and sharded env state for ``seed``."""

@@ -259,7 +259,8 @@ class Run:
       self.trainer, self.policy = like.trainer, like.policy
       return
     self.env = nav_env.NavEnv(cfg.env)
-    self.train_env = nav_env.wrap_for_training(self.env)
+    # every device steps its own batch: the sequential schedule counts them all
+    self.train_env = nav_env.wrap_for_training(self.env, replicas=jax.device_count())
     self.trainer = ppo.Trainer(
         self.train_env, cfg.ppo, cfg.net, self.env.observation_size, self.env.action_size,
         extra_fields=("truncation", "episode_done", "episode_metrics"))

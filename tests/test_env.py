@@ -423,6 +423,11 @@ def test_sequential_schedule_switches_family(nav, wrapped, started, step_fn, sta
       E.env_preset("tiny"), terrain=dataclasses.replace(
           tc, schedule="sequential", sequential_steps_per_family=12)))
   assert E.wrap_for_training(seq_cfg).initial_schedule(N) == (True, 3)
+  # two devices, each with a batch of N: 12 env steps are 1.5 batch steps
+  assert E.wrap_for_training(seq_cfg, replicas=2).initial_schedule(N) == (True, 2)
+  assert E.wrap_for_training(seq_cfg, replicas=3).initial_schedule(N) == (True, 1)
+  with pytest.raises(ValueError, match="replicas=0"):
+    E.wrap_for_training(seq_cfg, replicas=0)
   # The schedule lives in the state: switch this run to sequential, 3 batch
   # steps (12 env steps) per family, from batch step 0.
   pool = started.info["pool"]._replace(sequential=jnp.bool_(True), period=jnp.int32(3))
