@@ -347,6 +347,18 @@ def clear_or_refuse(out_dir: str, overwrite: bool) -> None:
     shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
 
 
+def _clear_or_refuse_own(ckpt_dir: str, overwrite: bool) -> None:
+  """``clear_or_refuse`` for processes 1..: their own checkpoint directory."""
+  if checkpoint.latest_step(ckpt_dir) is None:
+    return
+  if not overwrite:
+    raise ValueError(f"out_dir={os.path.dirname(ckpt_dir)!r} is invalid: it already holds a run "
+                     f"({os.path.basename(ckpt_dir)}); accepted: a directory without one, "
+                     "--resume to continue it, or --overwrite to replace it")
+  import shutil
+  shutil.rmtree(ckpt_dir)
+
+
 def check_devices(meta: dict, resume: str) -> None:
   """A checkpoint holds the env state split over the devices it was written
   with: resuming needs the same count (all processes together)."""
@@ -437,7 +449,11 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   """
   if max_minutes is not None and not max_minutes > 0:
     raise ValueError(f"max_minutes={max_minutes!r} is invalid: accepted range is (0, inf)")
-  ckpt_dir = os.path.join(resume or out_dir, "checkpoints")
+  # Several processes (--distributed): each checkpoints its own environments
+  # (checkpoint.process_dir); process 0 alone writes the metrics, curve,
+  # TensorBoard events, exported policy and evaluations.
+  primary = jax.process_index() == 0
+  ckpt_dir = checkpoint.process_dir(os.path.join(resume or out_dir, "checkpoints"))
   start_it = 0
   if resume is not None:
     step = checkpoint.latest_step(ckpt_dir)
@@ -450,8 +466,10 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
                        "configuration (accepted: the same preset, variant and flags)")
     check_devices(meta, resume)
     out_dir = resume
-  else:
+  elif primary:
     clear_or_refuse(out_dir, overwrite)
+  else:
+    _clear_or_refuse_own(ckpt_dir, overwrite)
   os.makedirs(out_dir, exist_ok=True)
 
   run = cached_run(cfg)
@@ -468,16 +486,17 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     start_it = int(meta["iteration"])
 
   summary = {"config": cfg.to_json(), "out_dir": out_dir}
-  if start_it > 0:
+  if start_it > 0 and primary:
     # the evaluation before training ran in the first call: keep it
     summary.update(_earlier_eval_start(out_dir))
+  evaluate = evaluate and primary
   if evaluate and evaluate_start and start_it == 0 and cfg.eval_envs_per_family:
     summary["eval_start"] = evaluate_policy(run, run.trainer.policy_params(state), cfg.seed + 1,
                                             cfg.eval_envs_per_family)
 
-  writer = _tensorboard(out_dir)
-  lines = _read_lines(os.path.join(out_dir, "metrics.jsonl"), start_it)
-  bar = _progress(cfg.num_iterations, start_it, progress)
+  writer = _tensorboard(out_dir) if primary else None
+  lines = _read_lines(os.path.join(out_dir, "metrics.jsonl"), start_it) if primary else []
+  bar = _progress(cfg.num_iterations, start_it, progress and primary)
   wall0 = time.perf_counter()
   it = start_it
   done_here = 0
@@ -493,16 +512,21 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
     if it == start_it + 1:
       line["first_iteration_includes_compile_s"] = round(time.perf_counter() - t_compile, 1)
     lines.append(line)
-    with open(os.path.join(out_dir, "metrics.jsonl"), "a") as f:
-      f.write(json.dumps(line) + "\n")
+    if primary:
+      with open(os.path.join(out_dir, "metrics.jsonl"), "a") as f:
+        f.write(json.dumps(line) + "\n")
     if writer is not None:
       for k, v in line.items():
         if isinstance(v, (int, float)) and v is not None:
           writer.add_scalar(k.replace("episode/", "episode_"), v, line["env_steps"])
     bar(line)
     out_of_time = max_minutes is not None and time.perf_counter() - wall0 > 60 * max_minutes
+    if max_minutes is not None and jax.process_count() > 1:
+      # process 0's clock decides for all: the processes stop on one iteration
+      from jax.experimental import multihost_utils
+      out_of_time = bool(multihost_utils.broadcast_one_to_all(np.bool_(out_of_time)))
     if it % cfg.checkpoint_every == 0 or it == cfg.num_iterations or out_of_time:
-      checkpoint.save(os.path.join(out_dir, "checkpoints"), it,
+      checkpoint.save(ckpt_dir, it,
                       _checkpoint_tree(run, state, env_state),
                       {"iteration": it, "config": cfg.to_json(),
                        "devices": jax.device_count()})
@@ -518,7 +542,7 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
   # (about two hours at 300k env steps/s); Python ints do not.
   summary["env_steps"] = it * cfg.ppo.steps_per_iteration
   summary["params"] = run.trainer.policy_params(state)
-  if it >= cfg.num_iterations or "stopped_early" in summary:
+  if primary and (it >= cfg.num_iterations or "stopped_early" in summary):
     export_policy(run, summary["params"], out_dir, it,
                   {"iteration": it, "env_steps": summary["env_steps"], "config": cfg.to_json()})
     plot_curve(lines, os.path.join(out_dir, "curve.png"))

@@ -345,3 +345,4 @@ def test_resume_on_another_device_count_is_refused():
   train.check_devices({}, "run")   # checkpoints written before the count was saved
   with pytest.raises(ValueError, match=f"resume='run' is invalid: .* {now + 1} devices and {now}"):
     train.check_devices({"devices": now + 1}, "run")
+

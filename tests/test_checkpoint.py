@@ -1,0 +1,70 @@
+"""Checkpoint files: one process, and several processes each writing its own."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+
+from mjx_loco import checkpoint
+
+
+def test_round_trip_keeps_the_last_three(tmp_path):
+  d = str(tmp_path / "ck")
+  assert checkpoint.latest_step(d) is None
+  like = {"a": np.zeros(3, np.float32), "empty": np.zeros((0,), np.float32)}
+  for step in range(1, 5):
+    checkpoint.save(d, step, {"a": np.full(3, step, np.float32), "empty": like["empty"]},
+                    {"step": step})
+  assert checkpoint.latest_step(d) == 4 and sorted(os.listdir(d)) == ["2", "3", "4"]
+  tree, meta = checkpoint.load(d, like)
+  np.testing.assert_array_equal(tree["a"], [4, 4, 4])
+  assert tree["empty"].shape == (0,)   # zero-size leaves come back from ``like``
+  assert meta == {"step": 4} and checkpoint.load_meta(d, 3) == {"step": 3}
+  assert checkpoint.process_dir(d) == d   # one process: the directory itself
+
+
+PROCESS = r"""
+import json, os, sys
+import jax
+jax.config.update('jax_cpu_collectives_implementation', 'gloo')
+jax.distributed.initialize('localhost:%(port)d', num_processes=2, process_id=%(pid)d)
+import numpy as np
+from mjx_loco import checkpoint
+d = checkpoint.process_dir(os.path.join(%(out)r, 'checkpoints'))
+for step in range(1, 5):
+  checkpoint.save(d, step, {'x': np.full(3, 10 * %(pid)d + step, np.float32)}, {'step': step})
+tree, meta = checkpoint.load(d, {'x': np.zeros(3, np.float32)})
+print(json.dumps({'dir': d, 'latest': checkpoint.latest_step(d), 'x': tree['x'].tolist(),
+                  'meta': meta}))
+"""
+
+
+def test_each_process_writes_and_reads_its_own_directory(tmp_path):
+  """Two processes of a ``jax.distributed`` run (CPU, gloo): process 0 writes
+  orbax checkpoints under ``checkpoints/``, process 1 under
+  ``checkpoints_process1/``; neither waits for the other, each reads back
+  its own latest step, and only the last three steps are kept."""
+  with socket.socket() as sock:
+    sock.bind(("localhost", 0))
+    port = sock.getsockname()[1]
+  env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1",
+             JAX_PLATFORMS="cpu", PYTHONPATH=os.path.dirname(os.path.dirname(__file__)))
+  procs = [subprocess.Popen([sys.executable, "-c", PROCESS % dict(port=port, pid=i,
+                                                                  out=str(tmp_path))],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+           for i in range(2)]
+  outs = [p.communicate(timeout=300) for p in procs]
+  for p, (_, err) in zip(procs, outs):
+    assert p.returncode == 0, err[-3000:]
+  got = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+  assert [os.path.basename(g["dir"]) for g in got] == ["checkpoints", "checkpoints_process1"]
+  assert [g["latest"] for g in got] == [4, 4]
+  assert [g["x"] for g in got] == [[4.0] * 3, [14.0] * 3]
+  assert [g["meta"] for g in got] == [{"step": 4}, {"step": 4}]
+  for g in got:
+    assert sorted(os.listdir(g["dir"])) == ["2", "3", "4"]
+  assert os.path.exists(os.path.join(got[0]["dir"], "4", "_CHECKPOINT_METADATA"))  # orbax
+  assert os.path.exists(os.path.join(got[1]["dir"], "4", "state.npz"))
