@@ -330,10 +330,11 @@ def _restore_env_state(run: "Run", stripped, template):
 RUN_OUTPUTS = ("checkpoints", "policy", "tensorboard", "metrics.jsonl", "curve.png", "eval.json")
 
 
-def clear_or_refuse(out_dir: str, overwrite: bool) -> None:
+def clear_or_refuse(out_dir: str, overwrite: bool, names=RUN_OUTPUTS) -> None:
   """Before a new (not resumed) run into ``out_dir``: delete the outputs of
-  an earlier run there if ``overwrite``, else refuse with a ValueError."""
-  found = [name for name in RUN_OUTPUTS if os.path.exists(os.path.join(out_dir, name))]
+  an earlier run there (``names``: what this process writes) if
+  ``overwrite``, else refuse with a ValueError."""
+  found = [name for name in names if os.path.exists(os.path.join(out_dir, name))]
   if not found:
     return
   if not overwrite:
@@ -345,18 +346,6 @@ def clear_or_refuse(out_dir: str, overwrite: bool) -> None:
   for name in found:
     path = os.path.join(out_dir, name)
     shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
-
-
-def _clear_or_refuse_own(ckpt_dir: str, overwrite: bool) -> None:
-  """``clear_or_refuse`` for processes 1..: their own checkpoint directory."""
-  if checkpoint.latest_step(ckpt_dir) is None:
-    return
-  if not overwrite:
-    raise ValueError(f"out_dir={os.path.dirname(ckpt_dir)!r} is invalid: it already holds a run "
-                     f"({os.path.basename(ckpt_dir)}); accepted: a directory without one, "
-                     "--resume to continue it, or --overwrite to replace it")
-  import shutil
-  shutil.rmtree(ckpt_dir)
 
 
 def check_devices(meta: dict, resume: str) -> None:
@@ -466,10 +455,9 @@ def train(cfg: TrainConfig, out_dir: str, resume: Optional[str] = None, progress
                        "configuration (accepted: the same preset, variant and flags)")
     check_devices(meta, resume)
     out_dir = resume
-  elif primary:
-    clear_or_refuse(out_dir, overwrite)
-  else:
-    _clear_or_refuse_own(ckpt_dir, overwrite)
+  else:   # processes 1.. write only their own checkpoint directory
+    clear_or_refuse(out_dir, overwrite,
+                    RUN_OUTPUTS if primary else (os.path.basename(ckpt_dir),))
   os.makedirs(out_dir, exist_ok=True)
 
   run = cached_run(cfg)

@@ -1,14 +1,14 @@
 """Checkpoint files: one process, and several processes each writing its own."""
 
-import json
 import os
-import socket
-import subprocess
 import sys
 
 import numpy as np
 
 from mjx_loco import checkpoint
+
+sys.path.insert(0, os.path.dirname(__file__))
+from gloo import run_processes  # noqa: E402
 
 
 def test_round_trip_keeps_the_last_three(tmp_path):
@@ -29,13 +29,11 @@ def test_round_trip_keeps_the_last_three(tmp_path):
 PROCESS = r"""
 import json, os, sys
 import jax
-jax.config.update('jax_cpu_collectives_implementation', 'gloo')
-jax.distributed.initialize('localhost:%(port)d', num_processes=2, process_id=%(pid)d)
 import numpy as np
 from mjx_loco import checkpoint
 d = checkpoint.process_dir(os.path.join(%(out)r, 'checkpoints'))
 for step in range(1, 5):
-  checkpoint.save(d, step, {'x': np.full(3, 10 * %(pid)d + step, np.float32)}, {'step': step})
+  checkpoint.save(d, step, {'x': np.full(3, 10 * jax.process_index() + step, np.float32)}, {'step': step})
 tree, meta = checkpoint.load(d, {'x': np.zeros(3, np.float32)})
 print(json.dumps({'dir': d, 'latest': checkpoint.latest_step(d), 'x': tree['x'].tolist(),
                   'meta': meta}))
@@ -47,19 +45,7 @@ def test_each_process_writes_and_reads_its_own_directory(tmp_path):
   orbax checkpoints under ``checkpoints/``, process 1 under
   ``checkpoints_process1/``; neither waits for the other, each reads back
   its own latest step, and only the last three steps are kept."""
-  with socket.socket() as sock:
-    sock.bind(("localhost", 0))
-    port = sock.getsockname()[1]
-  env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1",
-             JAX_PLATFORMS="cpu", PYTHONPATH=os.path.dirname(os.path.dirname(__file__)))
-  procs = [subprocess.Popen([sys.executable, "-c", PROCESS % dict(port=port, pid=i,
-                                                                  out=str(tmp_path))],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-           for i in range(2)]
-  outs = [p.communicate(timeout=300) for p in procs]
-  for p, (_, err) in zip(procs, outs):
-    assert p.returncode == 0, err[-3000:]
-  got = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+  got = run_processes(PROCESS % dict(out=str(tmp_path)))
   assert [os.path.basename(g["dir"]) for g in got] == ["checkpoints", "checkpoints_process1"]
   assert [g["latest"] for g in got] == [4, 4]
   assert [g["x"] for g in got] == [[4.0] * 3, [14.0] * 3]

@@ -171,30 +171,12 @@ def test_two_device_split_matches_one_device(two_device_run):
   np.testing.assert_allclose(one["p"], two["p"], rtol=1e-4, atol=1e-5)
 
 
-def _free_port() -> int:
-  import socket
-  with socket.socket() as s:
-    s.bind(("localhost", 0))
-    return s.getsockname()[1]
-
-
 def test_two_processes_match_two_local_devices(two_device_run):
   """jax.distributed over two processes of one device each (CPU collectives
   through gloo, as two hosts would run): each process steps its share of the
   environments, and the parameters equal the one-process two-device run."""
-  port = _free_port()
-  head = ("import jax\njax.config.update('jax_cpu_collectives_implementation', 'gloo')\n"
-          f"jax.distributed.initialize('localhost:{port}', num_processes=2, process_id=%d)\n")
-  env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=1",
-             JAX_PLATFORMS="cpu")
-  procs = [subprocess.Popen([sys.executable, "-c", head % i + SPLIT % os.path.dirname(__file__)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-           for i in range(2)]
-  outs = [p.communicate(timeout=600) for p in procs]
-  for p, (_, err) in zip(procs, outs):
-    assert p.returncode == 0, err[-3000:]
-  import json
-  runs = [json.loads(o.strip().splitlines()[-1]) for o, _ in outs]
+  from gloo import run_processes
+  runs = run_processes(SPLIT % os.path.dirname(__file__))
   assert [r["devices"] for r in runs] == [1, 1]
   for r in runs:   # the state stays replicated across the processes
     np.testing.assert_allclose(r["p"], two_device_run["p"], rtol=1e-4, atol=1e-5)

@@ -176,23 +176,16 @@ def test_cli_help_documents_every_flag(capsys):
     assert flag in text
 
 
-def test_cli_passes_the_background_compile_choice(monkeypatch):
-  """``--no-background-compile`` reaches ``train`` (the default keeps it on)."""
+def test_cli_passes_the_background_compile_and_overwrite_choices(monkeypatch):
+  """``--no-background-compile`` and ``--overwrite`` reach ``train`` (the
+  defaults: background compile on, no overwrite)."""
   seen = []
-  monkeypatch.setattr(train, "train", lambda *a, **k: seen.append(k["background_compile"]) or
-                      {"env_steps": 0, "out_dir": "x"})
+  monkeypatch.setattr(train, "train", lambda *a, **k: seen.append(
+      (k["background_compile"], k["overwrite"])) or {"env_steps": 0, "out_dir": "x"})
   train.main(["--steps", "122880"])
   train.main(["--steps", "122880", "--no-background-compile"])
-  assert seen == [True, False]
-
-
-def test_cli_passes_the_overwrite_choice(monkeypatch):
-  seen = []
-  monkeypatch.setattr(train, "train", lambda *a, **k: seen.append(k["overwrite"]) or
-                      {"env_steps": 0, "out_dir": "x"})
-  train.main(["--steps", "122880"])
   train.main(["--steps", "122880", "--overwrite"])
-  assert seen == [False, True]
+  assert seen == [(True, False), (False, False), (True, True)]
 
 
 def test_background_compile_off_starts_none(monkeypatch, tmp_path):
