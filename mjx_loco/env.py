@@ -544,7 +544,7 @@ def obstacle_xy(paths: ObstaclePaths, t) -> jax.Array:
 class TaskState(NamedTuple):
   """The task an environment is on (batched: leading env axis).
 
-  ``key``, ``family`` and ``difficulty`` regenerate it exactly
+  ``key``, ``family`` and ``difficulty`` regenerate it (heights to float32 rounding)
   (``terrain.sample_task_of_family``). ``level`` is the curriculum level
   (0 without a curriculum); ``slot`` the pool slot it came from (-1: none).
   ``obstacles``: the moving obstacles' paths of a task that has them (module
@@ -1477,7 +1477,7 @@ class FreshTaskAutoReset(Wrapper):
 
   def regenerate(self, task: TaskState):
     """(hfield data, LiDAR pyramid) of a batch of tasks, regenerated from
-    (key, family, difficulty) exactly as the pool made them; chunks of
+    (key, family, difficulty) as the pool made them (heights to float32 rounding); chunks of
     ``pool_refresh`` tasks bound the memory of the family switch."""
     cfg = self.nav.config
     tc = cfg.terrain

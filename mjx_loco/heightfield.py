@@ -33,7 +33,8 @@ import numpy as np
 
 
 def _positive(name: str, value: float) -> None:
-  if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+  real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+  if not (real and math.isfinite(value) and value > 0):
     raise ValueError(f"{name}={value!r} is invalid: accepted range is (0, inf)")
 
 
@@ -58,6 +59,10 @@ class GridConfig:
   base: float = 0.2
 
   def __post_init__(self):
+    for f in dataclasses.fields(self):   # numpy scalars -> Python floats (hash, repr, math)
+      value = getattr(self, f.name)
+      if isinstance(value, (np.integer, np.floating)):
+        object.__setattr__(self, f.name, float(value))
     _positive("size_x", self.size_x)
     _positive("size_y", self.size_y)
     _positive("cell", self.cell)
@@ -85,6 +90,7 @@ class GridConfig:
     for name, n in (("nrow", nrow), ("ncol", ncol)):
       if not isinstance(n, (int, np.integer)) or n < 2:
         raise ValueError(f"{name}={n!r} is invalid: accepted range is [2, inf)")
+    _positive("cell", cell)   # before the sizes it sets, so the error names cell
     return cls(size_x=(ncol - 1) * cell, size_y=(nrow - 1) * cell, cell=cell, **kw)
 
   @property

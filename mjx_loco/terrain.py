@@ -89,8 +89,11 @@ to z_min = -1 m map to [0, 1/3). The config refuses bounds that could leave
 
 Reproducibility: every random choice comes from the task key, so
 ``sample_task_of_family(task.key, task.family, cfg, task.difficulty)``
-regenerates a task exactly (a resumed run regenerates its terrains instead of
-checkpointing them).
+regenerates a task (a resumed run regenerates its terrains instead of
+checkpointing them): the same start, target and parameters, and the same
+heights up to float32 rounding where the regenerating program fuses the
+arithmetic differently (slopes: 4.5e-8 m measured, a vmapped pool against
+``env.regenerate``'s ``lax.map``).
 
 Cost. Under ``vmap``, ``lax.switch`` on a batched family index evaluates
 every (positive-weight) family for every environment, then selects; a
@@ -349,6 +352,7 @@ class TerrainConfig:
     for name in ("border", "spawn_flatness", "max_gap_width"):
       self._check_scalar(name, getattr(self, name), 0.0, math.inf)
     half = min(g.size_x, g.size_y) / 2
+    self._check_scalar("spawn_radius", self.spawn_radius, 0.0, half, open_lo=True)
     self._check_scalar("keepout", self.keepout, self.spawn_radius, half)
     self._check_scalar("border", self.border, 0.0, half - self.spawn_radius, open_hi=True)
     if not isinstance(self.d0, Bounds):
@@ -389,6 +393,9 @@ class TerrainConfig:
         raise ValueError(f"weights: family={name!r} is invalid: accepted values are {FAMILIES}")
       if not _real(w) or w < 0:
         raise _err(f"weights[{name!r}]", w, "[0, inf)")
+      if name in given:   # pairs may repeat a name; a silent last-one-wins is a trap
+        raise ValueError(f"weights: family={name!r} is given twice: accepted is each family "
+                         "at most once")
       given[name] = float(w)
     if sum(given.values()) <= 0:
       raise _err("weights", weights, "weights >= 0 with a positive sum (all zero given)")
@@ -742,8 +749,13 @@ def gaps(key, raw, lay, ctx, bounds):
   a, _ = _local(lay, ctx.grid)
   first = ctx.keepout
   span = lay.d0 - 2 * ctx.keepout
-  n = jnp.clip(jnp.minimum(count, jnp.floor(span / (width + _MIN_GAP_PLATFORM))), 1.0, None)
-  spacing = span / n
+  # As many gaps as fit with platforms between them, at least one where one
+  # fits between the keepouts at all; none when count is 0 or the keepouts
+  # leave less than a gap's width (d0 < 2 * keepout + width).
+  fits = (count >= 1) & (span >= width)
+  n = jnp.where(fits, jnp.clip(jnp.minimum(count, jnp.floor(span / (width + _MIN_GAP_PLATFORM))),
+                               1.0, None), 0.0)
+  spacing = jnp.maximum(span, 1e-3) / jnp.maximum(n, 1.0)
   t = (a - first) / spacing
   k = jnp.floor(t)
   in_gap = (k >= 0) & (k < n) & (jnp.abs(t - k - 0.5) * spacing < width / 2)
@@ -809,7 +821,8 @@ def slopes(key, raw, lay, ctx, bounds):
   a0 = ctx.keepout
   span = lay.d0 - 2 * ctx.keepout
   plateau = jnp.clip(span - 2 * rise / t, 0.0, plateau)
-  rise = jnp.minimum(rise, t * (span - plateau) / 2)
+  # No room between the keepouts (d0 < 2 * keepout): flat, not a negative rise.
+  rise = jnp.clip(t * (span - plateau) / 2, 0.0, rise)
   a2 = a0 + 2 * rise / t + plateau
   h = sign * jnp.clip(jnp.minimum(t * (a - a0), t * (a2 - a)), 0.0, rise)
   return _pad([angle, rise, plateau, sign, a0]), h.astype(jnp.float32)
@@ -1124,15 +1137,24 @@ def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
   through ``lax.switch`` (under vmap with a batched index, every branch is
   evaluated: see the module doc). ``active_only``: the switch has branches
   for the positive-weight families only (the family must be one of them), so
-  zero-weight families cost nothing; the task is the same.
+  zero-weight families cost nothing; the task is the same. A Python int
+  outside the families (or, with ``active_only``, not an active one) raises;
+  a traced index cannot, so an invalid one builds the family ``lax.switch``
+  clamps it to, and ``Task.family`` reports the family actually built.
   """
   difficulty = cfg.difficulty if difficulty is None else difficulty
   difficulty = jnp.asarray(difficulty, jnp.float32)
   k_layout = jax.random.fold_in(key, 1)
   k_terrain = jax.random.fold_in(key, 2)
   lay = sample_layout(k_layout, cfg)
-  if isinstance(family, (int, np.integer)):
+  if isinstance(family, (int, np.integer)) and not isinstance(family, bool):
+    allowed = cfg.active_families if active_only else tuple(range(len(FAMILIES)))
+    if int(family) not in allowed:
+      raise ValueError(f"family={family!r} is invalid: accepted values are {allowed}"
+                       + (" (the positive-weight families)" if active_only else
+                          f" (indices of {FAMILIES})"))
     params, h = _family_generator(cfg, int(family))(k_terrain, difficulty, lay)
+    built = jnp.asarray(family, jnp.int32)
   else:
     ids = cfg.active_families if active_only else tuple(range(len(FAMILIES)))
     branches = [_family_generator(cfg, f) for f in ids]
@@ -1140,6 +1162,7 @@ def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
     position[list(ids)] = np.arange(len(ids))
     index = jnp.asarray(position)[family]
     params, h = jax.lax.switch(index, branches, k_terrain, difficulty, lay)
+    built = jnp.asarray(ids, jnp.int32)[jnp.clip(index, 0, len(ids) - 1)]
   g = cfg.grid
   h = jnp.clip(h, g.z_min, g.z_max)
   ok = path_check(cfg, h, lay.start, lay.target)
@@ -1154,7 +1177,7 @@ def sample_task_of_family(key: jax.Array, family, cfg: TerrainConfig,
   ground_t = heightfield.height_at(g, h, lay.target[0], lay.target[1])
   start = jnp.stack([lay.start[0], lay.start[1], ground_s + cfg.target_height])
   target = jnp.stack([lay.target[0], lay.target[1], ground_t + cfg.target_height])
-  return Task(family=jnp.asarray(family, jnp.int32), difficulty=difficulty, params=params,
+  return Task(family=built, difficulty=difficulty, params=params,
               heights=h, start=start, yaw=lay.yaw, target=target, d0=lay.d0,
               bearing=lay.bearing, key=key, feasible=feasible, repaired=~ok)
 

@@ -343,6 +343,9 @@ def test_bad_preset_and_grid():
     GridConfig.from_shape(nrow=1, ncol=10, cell=0.1)
   with pytest.raises(ValueError, match="cell"):
     GridConfig(cell=-0.1)
+  with pytest.raises(ValueError, match=r"^cell=-0.04 is invalid"):
+    GridConfig.from_shape(nrow=10, ncol=10, cell=-0.04)
+  assert GridConfig(cell=np.float64(0.04), size_x=np.int64(12)) == GridConfig()
   with pytest.raises(ValueError, match="size_x"):
     GridConfig(size_x=1.03, cell=0.1)
   with pytest.raises(ValueError, match="variant"):

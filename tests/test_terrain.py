@@ -691,6 +691,8 @@ BAD = [
     (dict(schedule="random"), "schedule", "accepted values"),
     (dict(path_stride=0), "path_stride", "integers"),
     (dict(keepout=0.1), "keepout", "accepted range"),
+    (dict(spawn_radius=7.0), "spawn_radius=7.0", "(0, 6]"),
+    (dict(weights=[("gaps", 1.0), ("gaps", 0.0), ("flat", 1.0)]), "family='gaps'", "at most once"),
 ]
 
 
@@ -737,3 +739,39 @@ def test_max_bearing_bounds_the_target_direction():
   delta = np.asarray(lay.target - lay.start)
   seen = np.angle(np.exp(1j * (np.arctan2(delta[:, 1], delta[:, 0]) - np.asarray(lay.yaw))))
   np.testing.assert_allclose(seen, bearing, atol=1e-4)
+
+
+def test_family_index_is_checked_or_reported_as_built():
+  """A Python family index outside the families (or an inactive one with
+  ``active_only``) raises; a traced one cannot, so the task reports the
+  family it was actually built as, never a label that disagrees with it."""
+  cfg = T.TerrainConfig(grid=GridConfig(size_x=4.0, size_y=4.0), d0=B(1.5, 2.0),
+                        weights={"flat": 1.0, "stairs_up": 1.0})
+  key = jax.random.PRNGKey(0)
+  for bad in (-1, len(T.FAMILIES)):
+    with pytest.raises(ValueError, match=f"family={bad} is invalid"):
+      T.sample_task_of_family(key, bad, cfg)
+  with pytest.raises(ValueError, match="positive-weight"):
+    T.sample_task_of_family(key, T.FAMILY_ID["gaps"], cfg, active_only=True)
+  fn = jax.jit(lambda k, f: T.sample_task_of_family(k, f, cfg, active_only=True).family)
+  assert int(fn(key, jnp.int32(T.FAMILY_ID["stairs_up"]))) == T.FAMILY_ID["stairs_up"]
+  assert int(fn(key, jnp.int32(T.FAMILY_ID["gaps"]))) in cfg.active_families
+
+
+def test_no_room_between_the_keepouts_means_no_feature():
+  """Gaps with count 0 build none; a route shorter than the two keepouts
+  (d0 < 2 * keepout) gets no gap and no slope (not a gap on the spawn patch,
+  not a negative rise that shifts the whole terrain)."""
+  grid = GridConfig(size_x=4.0, size_y=4.0)
+  none = dataclasses.replace(T.FamilyBounds(), gaps=T.GapsBounds(count=B(0, 0)))
+  cfg = T.TerrainConfig(grid=grid, d0=B(1.5, 2.0), families=none)
+  short = T.TerrainConfig(grid=grid, d0=B(1.0, 1.0))    # keepout 0.6: span -0.2 m
+  keys = jax.random.split(jax.random.PRNGKey(5), 3)
+  for c, name in ((cfg, "gaps"), (short, "gaps"), (short, "slopes")):
+    fid = T.FAMILY_ID[name]    # a Python int: this family's generator alone
+    tasks = jax.jit(jax.vmap(lambda k: T.sample_task_of_family(k, fid, c, 1.0)))(keys)
+    assert float(jnp.abs(tasks.heights).max()) == 0.0, (name, c.d0)
+    if name == "gaps":
+      np.testing.assert_array_equal(np.asarray(tasks.params[:, 2]), 0.0)   # count
+  # The default route length still gets its gaps.
+  assert task_of("gaps", 0).heights.min() < -0.1
