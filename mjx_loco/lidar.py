@@ -149,7 +149,7 @@ def _check_int(name, value, lo, hi):
 
 
 def _check_float(name, value, lo, hi, lo_open=False):
-  ok = (not isinstance(value, bool) and isinstance(value, (int, float, np.floating))
+  ok = (not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
         and math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi)
   if not ok:
     bracket = "(" if lo_open else "["
@@ -368,6 +368,18 @@ def build_pyramid(grid: GridConfig, terrain: jax.Array, block_level: int = BLOCK
                    constant_values=-jnp.inf)
   block_max = jnp.max(padded.reshape(nbr, size, nbc, size), axis=(1, 3))
   return HeightPyramid(block_max=block_max.reshape(-1), top=jnp.max(cell_max))
+
+
+def _check_pyramid(grid: GridConfig, pyramid: HeightPyramid, block_level: int) -> None:
+  """A pyramid of another block level would be read at wrong indices and
+  skip real hits: refuse it (its block count tells the level)."""
+  _check_int("block_level", block_level, 0, 8)
+  nbr, nbc = _block_shape(grid, block_level)
+  got = np.shape(pyramid.block_max)[-1]
+  if got != nbr * nbc:
+    raise ValueError(f"pyramid block_max has {got} blocks per terrain, but block_level="
+                     f"{block_level} on this grid needs {nbr * nbc} ({nbr} x {nbc}): build it "
+                     f"with build_pyramid(grid, terrain, block_level={block_level})")
 
 
 # ----------------------------------------------------------------------------
@@ -605,7 +617,9 @@ def _first_candidate(grid: GridConfig, block_level: int, num_block_columns: int,
                        jnp.minimum(ka * size + size, n_a).astype(jnp.float32))
   t0 = jnp.maximum(enter, t_from)
   t1 = jnp.minimum(leave, ray.t_stop)
-  kb_lo = _first_index(jnp.minimum(b0 + t0 * db, b0 + t1 * db) / size, db)
+  # A ray lying exactly on the far edge (b == n_b) belongs to the last block.
+  kb_lo = jnp.minimum(_first_index(jnp.minimum(b0 + t0 * db, b0 + t1 * db) / size, db),
+                      blocks_b - 1)
   best = jnp.full(ka.shape, jnp.inf, jnp.float32)
   for row in range(2):   # |db| <= |da|: the track spans <= one block of b per block column
     kb = kb_lo + row
@@ -641,7 +655,9 @@ def _window(grid: GridConfig, hf: _Heights, num_columns: int, ray: _Ray, t_from)
   still = da == 0
   enter = jnp.where(still, t_from, enter)
   leave = jnp.where(still, ray.t_stop, leave)
-  rb0 = _first_index(jnp.minimum(b0 + enter * db, b0 + leave * db), db)
+  # A ray lying exactly on the far edge (b == n_b, e.g. vertical at y = +size_y / 2)
+  # is in the last cell row; beyond it the slab tests reject the cell.
+  rb0 = jnp.minimum(_first_index(jnp.minimum(b0 + enter * db, b0 + leave * db), db), n_b - 1)
   col_ok = (ja >= 0) & (ja < n_a) & (enter <= leave)
 
   def vertex(x, y):   # height at major offset x, minor offset y from (ja, rb0)
@@ -827,6 +843,7 @@ def raycast_heightfield_stats(terrain: jax.Array, grid: GridConfig, origins: jax
   hf = _as_heights(grid, terrain)
   if pyramid is None:
     pyramid = build_pyramid(grid, terrain, block_level)
+  _check_pyramid(grid, pyramid, block_level)
   origins = jnp.asarray(origins, jnp.float32)
   directions = jnp.broadcast_to(jnp.asarray(directions, jnp.float32), origins.shape)
   batch = origins.shape[:-1]
@@ -911,6 +928,16 @@ def max_envs_per_cast(grid: GridConfig) -> int:
   return max(1, (_INDEX_LIMIT - 4 * cells) // cells)
 
 
+def group_layout(num_envs: int, limit: int) -> tuple[int, int]:
+  """(groups, envs per group) for casting ``num_envs`` at most ``limit`` at a
+  time: the fewest groups, all of one size. The last group starts early
+  enough to end at the last env, so it may overlap the one before (a few
+  envs cast twice) instead of one-env groups when ``num_envs`` has no
+  fitting divisor (a prime count would otherwise cast env by env)."""
+  groups = -(-num_envs // limit)
+  return groups, -(-num_envs // groups)
+
+
 def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level, window,
                   schedule, terrains_t, first_share):
   """The batched cast over equal groups of environments, one after the other
@@ -922,23 +949,25 @@ def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, bloc
   if origins.shape[0] != num_envs:
     raise ValueError(f"origins shape {origins.shape} is invalid: accepted shapes are "
                      f"({num_envs}, ..., 3), one leading entry per terrain")
-  limit = max_envs_per_cast(grid)
-  groups = next(g for g in range(2, num_envs + 1) if num_envs % g == 0 and num_envs // g <= limit)
+  groups, size = group_layout(num_envs, max_envs_per_cast(grid))
   if pyramids is None:
     pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
-  split = lambda x: x.reshape((groups, num_envs // groups) + x.shape[1:])
-  parts = dict(terrains=split(terrains), origins=split(origins), directions=split(directions),
-               pyramids=jax.tree_util.tree_map(split, pyramids),
-               terrains_t=None if terrains_t is None else split(jnp.asarray(terrains_t)))
+  whole = dict(terrains=terrains, origins=origins, directions=directions, pyramids=pyramids,
+               terrains_t=None if terrains_t is None else jnp.asarray(terrains_t))
+  starts = np.minimum(np.arange(groups) * size, num_envs - size).astype(np.int32)
 
-  def one(p):
+  def one(start):
+    p = jax.tree_util.tree_map(lambda x: jax.lax.dynamic_slice_in_dim(x, start, size), whole)
     return raycast_heightfield_batch_stats(p["terrains"], grid, p["origins"], p["directions"],
                                            max_range, p["pyramids"], block_level, window,
                                            schedule, p["terrains_t"], first_share)
 
-  dist, rounds = jax.lax.map(one, parts)
-  merge = lambda x: x.reshape((num_envs,) + x.shape[2:])
-  return merge(dist), merge(rounds)
+  dist, rounds = jax.lax.map(one, jnp.asarray(starts))
+  # Env i is read from its own group (i // size), the overlap's second copy unused.
+  env = np.arange(num_envs)
+  group = env // size
+  at = (jnp.asarray(group), jnp.asarray(env - starts[group]))
+  return dist[at], rounds[at]
 
 
 def _batch_rays(terrains, grid, origins, directions, max_range, pyramids, block_level,
@@ -949,6 +978,7 @@ def _batch_rays(terrains, grid, origins, directions, max_range, pyramids, block_
   num_envs = terrains.shape[0]
   if pyramids is None:
     pyramids = jax.vmap(lambda t: build_pyramid(grid, t, block_level))(terrains)
+  _check_pyramid(grid, pyramids, block_level)
   per_env = jax.vmap(lambda t: _as_heights(grid, t).flat)(terrains)
   scale_offset = _as_heights(grid, terrains[0])
   flat_t = None
@@ -1013,23 +1043,25 @@ def raycast_heightfield_batch(terrains: jax.Array, grid: GridConfig, origins: ja
 # Other geoms, sensor pose and the scan
 
 
-def robot_bodies(mx) -> tuple:
+def robot_bodies(mx, mount_site: str = DEFAULT.mount_site) -> tuple:
   """Ids of every body of the robot (the tree that carries the LiDAR site)."""
-  site = mjx.name2id(mx, mujoco.mjtObj.mjOBJ_SITE, DEFAULT.mount_site)
+  site = _site_id(mount_site, mx)
   root = np.asarray(mx.body_rootid)[np.asarray(mx.site_bodyid)[site]]
   return tuple(int(b) for b in np.nonzero(np.asarray(mx.body_rootid) == root)[0] if b != 0)
 
 
-def _site_id(cfg: LidarConfig, mx) -> int:
-  sid = mjx.name2id(mx, mujoco.mjtObj.mjOBJ_SITE, cfg.mount_site)
+def _site_id(mount_site: str, mx) -> int:
+  # name2id answers -1 for a missing name, and index -1 would silently be
+  # the model's last site (another body's tree hidden, the robot seen).
+  sid = mjx.name2id(mx, mujoco.mjtObj.mjOBJ_SITE, mount_site)
   if sid < 0:
-    raise ValueError(f"mount_site={cfg.mount_site!r} is invalid: no such site in the model")
+    raise ValueError(f"mount_site={mount_site!r} is invalid: no such site in the model")
   return sid
 
 
-def has_ray_geoms(mx) -> bool:
+def has_ray_geoms(mx, mount_site: str = DEFAULT.mount_site) -> bool:
   """Whether the model has any geom ``mjx.ray`` can see besides the robot."""
-  robot = set(robot_bodies(mx))
+  robot = set(robot_bodies(mx, mount_site))
   types = np.asarray(mx.geom_type)
   bodies = np.asarray(mx.geom_bodyid)
   rayable = {int(t) for t in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -1041,23 +1073,25 @@ def has_ray_geoms(mx) -> bool:
 
 def sensor_rays(cfg: LidarConfig, mx, data) -> tuple[jax.Array, jax.Array]:
   """World ray origins (num_rays, 3) and unit directions (num_rays, 3)."""
-  sid = _site_id(cfg, mx)
+  sid = _site_id(cfg.mount_site, mx)
   rot = data.site_xmat[sid]
   origin = data.site_xpos[sid] + rot @ jnp.asarray(cfg.mount_offset, jnp.float32)
   dirs = jnp.asarray(cfg.sensor_directions(), jnp.float32) @ rot.T
   return jnp.broadcast_to(origin, dirs.shape), dirs
 
 
-def raycast_geoms(mx, data, origins: jax.Array, directions: jax.Array) -> jax.Array:
+def raycast_geoms(mx, data, origins: jax.Array, directions: jax.Array,
+                  mount_site: str = DEFAULT.mount_site) -> jax.Array:
   """``mjx.ray`` against every non-robot geom (heightfields excluded by MJX).
 
-  The robot is excluded by ``bodyexclude`` over all of its bodies, whatever
-  geom group its geoms are in. Returns distances, inf for a miss; a model
-  without such geoms (training) costs nothing.
+  The robot (the body tree carrying ``mount_site``) is excluded by
+  ``bodyexclude`` over all of its bodies, whatever geom group its geoms are
+  in. Returns distances, inf for a miss; a model without such geoms
+  (training) costs nothing.
   """
-  if not has_ray_geoms(mx):
+  if not has_ray_geoms(mx, mount_site):
     return jnp.full(origins.shape[:-1], jnp.inf, jnp.float32)
-  exclude = robot_bodies(mx)
+  exclude = robot_bodies(mx, mount_site)
   fn = jax.vmap(lambda p, v: mjx.ray(mx, data, p, v, bodyexclude=exclude)[0])
   dist = fn(origins.reshape(-1, 3), directions.reshape(-1, 3)).reshape(origins.shape[:-1])
   return jnp.where(dist < 0, jnp.inf, dist)
@@ -1068,7 +1102,7 @@ def ranges(cfg: LidarConfig, grid: GridConfig, mx, data, terrain: jax.Array,
   """Noise-free metric ranges of one environment (num_rays,), inf beyond max_range."""
   origins, dirs = sensor_rays(cfg, mx, data)
   d_terrain = raycast_heightfield(terrain, grid, origins, dirs, cfg.max_range, pyramid)
-  d = jnp.minimum(d_terrain, raycast_geoms(mx, data, origins, dirs))
+  d = jnp.minimum(d_terrain, raycast_geoms(mx, data, origins, dirs, cfg.mount_site))
   return jnp.where(d <= cfg.max_range, d, jnp.inf)
 
 
@@ -1077,7 +1111,8 @@ def ranges_batch(cfg: LidarConfig, grid: GridConfig, mx, data, terrains: jax.Arr
   """``ranges`` for a batch: ``data`` and ``terrains`` with a leading env axis."""
   origins, dirs = jax.vmap(lambda d: sensor_rays(cfg, mx, d))(data)
   d_terrain = raycast_heightfield_batch(terrains, grid, origins, dirs, cfg.max_range, pyramids)
-  d_geoms = jax.vmap(lambda d, o, v: raycast_geoms(mx, d, o, v))(data, origins, dirs)
+  d_geoms = jax.vmap(lambda d, o, v: raycast_geoms(mx, d, o, v, cfg.mount_site))(
+      data, origins, dirs)
   d = jnp.minimum(d_terrain, d_geoms)
   return jnp.where(d <= cfg.max_range, d, jnp.inf)
 

@@ -358,13 +358,17 @@ def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, ba
 def test_batches_past_int32_indices_are_cast_in_groups(agreement_data, batch_cast, monkeypatch):
   """The flat batched cast indexes every env's heights with int32: past 2**31
   entries (301 x 301 grids: 23,704 envs) it casts equal groups of envs one
-  after the other. With the limit lowered to a few terrains here, the groups
-  give the one-batch answers and round counts."""
+  after the other, the last one overlapping the one before when the count
+  has no fitting divisor. With the limit lowered to a few terrains here, the
+  groups give the one-batch answers and round counts."""
   cells = SMALL.nrow * SMALL.ncol
   num_envs = agreement_data["hfield"].shape[0]
   assert lidar.max_envs_per_cast(lidar.GridConfig()) == 23698   # 301 x 301, with the margin
   monkeypatch.setattr(lidar, "_INDEX_LIMIT", 6 * cells)   # 2 envs per cast
-  assert lidar.max_envs_per_cast(SMALL) == 2 and num_envs == 5   # five groups of one
+  assert lidar.max_envs_per_cast(SMALL) == 2 and num_envs == 5
+  assert lidar.group_layout(5, 2) == (3, 2)   # envs 0-1, 2-3, 3-4: not five groups of one
+  assert lidar.group_layout(23719, 23698) == (2, 11860)   # a prime count
+  assert lidar.group_layout(8, 4) == (2, 4) and lidar.group_layout(4, 4) == (1, 4)
   grouped = []
   real = lidar._grouped_cast
   monkeypatch.setattr(lidar, "_grouped_cast", lambda *a: grouped.append(1) or real(*a))
@@ -464,6 +468,79 @@ def test_max_range_and_direction_scaling():
   ref = reference(SMALL, heights, o, d)
   assert ref[2] > 10.0 and not np.isfinite(out[2])   # 20 m away: beyond 10 m
   np.testing.assert_allclose(out[:2], ref[:2], atol=1e-6)
+
+
+def test_rays_on_the_far_grid_edges_meet_the_surface():
+  """A ray lying exactly on the grid's last row or column (vertical at
+  y = +size_y / 2, slanted along x = +size_x / 2) is in the last cell: it
+  meets the surface, not the base below it (as on the near edges)."""
+  grid = GridConfig(size_x=2.0, size_y=1.6)
+  rng = np.random.default_rng(1)
+  h = scipy.ndimage.gaussian_filter(rng.uniform(-1, 1, grid.shape), 2.0)
+  h = (h * 0.4 / np.abs(h).max()).astype(np.float32)
+  hx, hy = grid.size_x / 2, grid.size_y / 2
+  n = 24
+  along_x = rng.uniform(-hx, hx, n)
+  along_y = rng.uniform(-hy, hy, n)
+  origins = np.concatenate([np.c_[along_x, np.full(n, s * hy), np.full(n, 1.5)] for s in (-1, 1)]
+                           + [np.c_[np.full(n, s * hx), along_y, np.full(n, 1.5)] for s in (-1, 1)])
+  down = np.tile([0.0, 0.0, -1.0], (len(origins), 1))
+  fn = jax.jit(lambda t, o, d: lidar.raycast_heightfield(t, grid, o, d, FAR))
+  got = np.asarray(fn(jnp.asarray(h), origins, down))
+  truth = 1.5 - np.asarray(height_at(grid, jnp.asarray(h), origins[:, 0], origins[:, 1]))
+  np.testing.assert_allclose(got, truth, atol=1e-4)
+  batch = jax.jit(lambda t, o, d: lidar.raycast_heightfield_batch(t, grid, o, d, FAR))
+  np.testing.assert_allclose(np.asarray(batch(jnp.asarray(h)[None], origins[None], down[None]))[0],
+                             truth, atol=1e-4)
+  # Slanted along x = +hx, dropping 1 m over 1 m of y: the first point at or
+  # below the surface, found by dense sampling of that line.
+  o = np.array([hx, -hy + 0.1, 1.0])
+  d = np.array([0.0, 1.0, -1.0]) / math.sqrt(2.0)
+  t = np.linspace(0.0, 2.0, 200001)
+  p = o + t[:, None] * d
+  inside = p[:, 1] <= hy
+  surface = np.asarray(height_at(grid, jnp.asarray(h), p[:, 0], p[:, 1]))
+  first = t[np.argmax(inside & (p[:, 2] <= surface))]
+  assert float(fn(jnp.asarray(h), o[None], d[None])[0]) == pytest.approx(first, abs=2e-4)
+
+
+def test_a_pyramid_of_another_block_level_is_refused():
+  grid = GridConfig(size_x=2.0, size_y=2.0)
+  flat = jnp.zeros(grid.shape, jnp.float32)
+  level2 = lidar.build_pyramid(grid, flat, block_level=2)
+  o, d = np.array([[0.0, 0.0, 0.3]]), np.array([[2.0, 0.0, -1.0]]) / math.sqrt(5.0)
+  with pytest.raises(ValueError, match=r"block_level=3 .* needs 49 .*block_level=3"):
+    lidar.raycast_heightfield(flat, grid, o, d, 10.0, pyramid=level2)
+  with pytest.raises(ValueError, match="block_level=3"):
+    lidar.raycast_heightfield_batch(flat[None], grid, o[None], d[None], 10.0,
+                                    pyramids=jax.tree_util.tree_map(lambda x: x[None], level2))
+  got = float(lidar.raycast_heightfield(flat, grid, o, d, 10.0, pyramid=level2, block_level=2)[0])
+  assert got == pytest.approx(0.3 * math.sqrt(5.0), abs=1e-5)   # the ground 0.6 m ahead
+
+
+def test_robot_is_the_tree_of_the_configured_mount_site():
+  """The body tree hidden from the scan is the one carrying ``mount_site``,
+  whatever the site is called; a missing site is an error, not site -1."""
+  # (A material: mjx.ray indexes mat_rgba, which a model without one lacks.)
+  xml = """<mujoco><asset><material name="m"/></asset><worldbody>
+    <body name="robot" pos="0 0 1"><freejoint/><geom type="box" size=".2 .1 .05" material="m"/>
+      <body name="arm" pos=".2 0 0"><geom type="sphere" size=".05" material="m"/></body>
+      <site name="velodyne" pos="0 0 0"/></body>
+    <body name="wall" pos="3 0 1"><geom type="box" size=".1 2 2" material="m"/>
+      <site name="marker"/></body>
+  </worldbody></mujoco>"""
+  model = mujoco.MjModel.from_xml_string(xml)
+  mx = mjx.put_model(model)
+  cfg = lidar.LidarConfig(mount_site="velodyne", mount_pitch_deg=0.0, channels=1, azimuths=4,
+                          noise_std=0.0)
+  assert lidar.robot_bodies(mx, "velodyne") == (model.body("robot").id, model.body("arm").id)
+  with pytest.raises(ValueError, match="mount_site='lidar'"):
+    lidar.robot_bodies(mx)          # the default site name: not in this model
+  data = mjx.kinematics(mx, mjx.make_data(mx))
+  grid = GridConfig(size_x=2.0, size_y=2.0)
+  out = np.asarray(lidar.ranges(cfg, grid, mx, data, jnp.zeros(grid.nrow * grid.ncol)))
+  # Azimuth 0 sees the wall 2.9 m ahead; the robot's own box and arm are never hit.
+  assert out[0] == pytest.approx(2.9, abs=1e-4) and not np.isfinite(out[1:]).any(), out
 
 
 # ----------------------------------------------------------------------------
