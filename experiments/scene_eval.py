@@ -80,24 +80,24 @@ def evaluate_dirs(run_dirs: Sequence[str], per_scene: int, eval_physics: str = "
   for name, path in zip(names, run_dirs):
     run, params, _ = tables.load_any_run(path)
     ecfg = tables.scene_env_config(run.cfg, eval_physics)
-    tasks, labels, note, _ = tables.scene_tasks(ecfg.terrain, per_scene)
+    tasks, labels, note, routes = tables.scene_tasks(ecfg.terrain, per_scene)
     env = NavEnv(ecfg)
-    cap = scenes.max_episode_steps(ecfg, tasks)
+    cap = scenes.max_episode_steps(ecfg, tasks, routes)
     cap = cap if max_steps is None else min(cap, max_steps)
-    first_env = first_env or (env, tasks, labels, note, cap)
+    first_env = first_env or (env, tasks, labels, note, cap, routes)
     t0 = time.perf_counter()
     res = rollout.evaluate(env, run.policy, params, key, tasks=tasks, labels=labels,
-                           max_steps=cap, verbose=False)
+                           max_steps=cap, route_lengths=routes, verbose=False)
     wall = time.perf_counter() - t0
     rows[name] = _row(res, wall, cap, note, ecfg, path)
     if verbose:
       _print_row(name, rows[name])
   if baseline:
-    env, tasks, labels, note, cap = first_env
+    env, tasks, labels, note, cap, routes = first_env
     tg, tg_params = rollout.open_loop_policy(env)
     t0 = time.perf_counter()
     res = rollout.evaluate(env, tg, tg_params, key, tasks=tasks, labels=labels,
-                           max_steps=cap, verbose=False)
+                           max_steps=cap, route_lengths=routes, verbose=False)
     rows[BASELINE] = _row(res, time.perf_counter() - t0, cap, note, env.config, names[0])
     if verbose:
       _print_row(BASELINE, rows[BASELINE])

@@ -410,14 +410,16 @@ def scene_config(terrain_cfg):
 
 
 def scene_tasks(terrain_cfg, per_scene: int):
-  """(tasks, labels, note): ``per_scene`` tasks of each scene, key EVAL_SEED."""
+  """(tasks, labels, note, routes): ``per_scene`` tasks of each scene, key
+  EVAL_SEED, and each task's shortest walkable route in metres (the time
+  limits allow for it: ``scenes.route_lengths``)."""
   import jax
   from mjx_loco import scenes
   scfg, note = scene_config(terrain_cfg)
   key = (scfg, int(per_scene))
   if key not in _SCENE_TASKS:
     tasks, labels = scenes.evaluation_scenes(jax.random.PRNGKey(EVAL_SEED), scfg, per_scene)
-    _SCENE_TASKS[key] = (tasks, labels, note, scfg)
+    _SCENE_TASKS[key] = (tasks, labels, note, scenes.route_lengths(scfg, tasks))
   return _SCENE_TASKS[key]
 
 
@@ -469,23 +471,23 @@ def evaluate_run(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = Tru
   # Everything the episodes depend on (the tasks follow from the scene
   # config, per_scene and EVAL_SEED; the step cap from those and max_steps).
   ident = {"env": dataclasses.asdict(ecfg), "scenes": repr(scfg), "per_scene": exp.per_scene,
-           "max_steps_flag": exp.max_steps, "eval_seed": EVAL_SEED,
+           "max_steps_flag": exp.max_steps, "eval_seed": EVAL_SEED, "time_limit": "route",
            "policy_iteration": policy_meta["iteration"], "deterministic": True}
   cache = os.path.join(path, "scene_eval", _hash(ident) + ".json")
   if os.path.exists(cache):
     with open(cache) as f:
       stored = json.load(f)
     return dict(stored, source="cached", cache=cache)
-  tasks, labels, note, _ = scene_tasks(reference, exp.per_scene)
+  tasks, labels, note, routes = scene_tasks(reference, exp.per_scene)
   env = _eval_env(ecfg)
-  cap = scenes.max_episode_steps(ecfg, tasks)
+  cap = scenes.max_episode_steps(ecfg, tasks, routes)
   if exp.max_steps is not None:
     cap = min(cap, exp.max_steps)
   run, params = train.load_policy(path, cfg)
   policy = shared_policy(run)
   t0 = time.perf_counter()
   res = rollout.evaluate(env, policy, params, jax.random.PRNGKey(EVAL_SEED), tasks=tasks,
-                         labels=labels, max_steps=cap, verbose=False)
+                         labels=labels, max_steps=cap, route_lengths=routes, verbose=False)
   wall = time.perf_counter() - t0
   episodes = episodes_by_scene(res)
   if verbose:
@@ -694,7 +696,8 @@ def notes(exp: ExperimentConfig, results: dict) -> str:
       "). 'mean': the 8 scenes pooled per seed. Bold: the best of each column.",
       f"Preset `{exp.preset}`{' (smoke: toy scale, not a result)' if exp.smoke else ''}; "
       f"evaluation physics `{exp.eval_physics}` ({1 / first['physics']['physics_dt']:.0f} Hz); "
-      f"episodes capped at {first['max_steps']} policy steps.",
+      f"episodes capped at {first['max_steps']} policy steps; each time limit allows for "
+      "max(d0, the task's shortest walkable route) instead of d0.",
   ]
   if first.get("scene_note"):
     lines.append(first["scene_note"] + ".")

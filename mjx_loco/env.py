@@ -77,7 +77,9 @@ The time limit truncates: ``done = 1`` with ``info['truncation'] = 1``, the
 way Brax PPO expects, computed in one place (``step_batch``). The limit of an
 episode is ``time_limit_factor * d_0 / time_limit_speed`` (default twice the
 time d_0 takes at 0.5 m/s: 32 s for d_0 = 8 m), capped by
-``max_episode_steps`` and by the wrapper's ``episode_length``.
+``max_episode_steps`` and by the wrapper's ``episode_length``. Evaluation
+on winding scenes (a maze's route is much longer than d_0) may pass route
+lengths to ``reset_from_tasks``: the limit then allows for the route.
 
 METRICS
 -------
@@ -459,6 +461,23 @@ class EnvConfig:
   def max_time_limit_steps(self) -> int:
     """The longest time limit any task of this config can get."""
     return int(self.time_limit_steps(jnp.float32(self.terrain.d0.hi)))
+
+
+def time_limit_distance(d0, route_length) -> jax.Array:
+  """The distance a time limit allows for: max(d_0, route length), d_0 where
+  the route length is not finite (no route)."""
+  d0 = jnp.asarray(d0, jnp.float32)
+  route = jnp.asarray(route_length, jnp.float32)
+  return jnp.where(jnp.isfinite(route), jnp.maximum(d0, route), d0)
+
+
+def longest_time_limit(env_config, tasks, route_lengths=None) -> int:
+  """The longest time limit (policy steps) of these tasks under an env config,
+  with optional route lengths (``time_limit_distance``): a step cap under
+  which every episode on them ends by itself."""
+  d0 = jnp.asarray(tasks.d0)
+  d = d0 if route_lengths is None else time_limit_distance(d0, route_lengths)
+  return int(np.max(np.asarray(env_config.time_limit_steps(d))))
 
 
 PRESETS = ("paper", "fast", "tiny")
@@ -877,15 +896,23 @@ class NavEnv(Env):
     return State(pipeline_state=start["pipeline_state"], obs=start["obs"], reward=zeros,
                  done=zeros, metrics=metrics, info=info)
 
-  def reset_from_tasks(self, tasks: terrain.Task, rng: jax.Array, level=0) -> State:
+  def reset_from_tasks(self, tasks: terrain.Task, rng: jax.Array, level=0,
+                       route_length: Optional[jax.Array] = None) -> State:
     """A batch of environments on given tasks (one per row of ``tasks``).
 
     ``rng``: (num_envs, 2) per-environment keys (noise, TG phase, later
     steps). For evaluation and tests; training uses ``FreshTaskAutoReset``.
+    ``route_length`` (num_envs,), optional: the time limit allows for
+    max(d_0, route_length) instead of d_0 (``terrain.route_length``: winding
+    evaluation scenes); a non-finite entry (no route) keeps d_0.
     """
     k_start, k_run = jax.vmap(jax.random.split, out_axes=1)(rng)
     prep = self.prepare(tasks, level)
-    return self._initial_state(self.episode_start(prep, k_start), k_run)
+    start = self.episode_start(prep, k_start)
+    if route_length is not None:
+      start["info"]["time_limit"] = self.config.time_limit_steps(
+          time_limit_distance(tasks.d0, route_length))
+    return self._initial_state(start, k_run)
 
   def reset_batch(self, rng: jax.Array) -> State:
     """``rng`` (num_envs, 2): each environment on a task from its own key."""

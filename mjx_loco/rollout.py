@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import robot, terrain
-from mjx_loco.env import EPISODE_METRICS, NavEnv, wrap_for_training
+from mjx_loco.env import EPISODE_METRICS, NavEnv, longest_time_limit, wrap_for_training
 
 Policy = Callable[..., jax.Array]
 
@@ -260,10 +260,11 @@ def _table(episodes: dict, labels: np.ndarray) -> dict:
 
 def _make_eval(env: NavEnv, policy: Policy, num_envs: int, max_steps: int,
                deterministic: bool):
-  def run(params, key, tasks):
+  def run(params, key, tasks, route_length):
     TRACE_COUNTS["evaluate"] += 1
     k_reset, k_act = jax.random.split(key)
-    state = env.reset_from_tasks(tasks, jax.random.split(k_reset, num_envs))
+    state = env.reset_from_tasks(tasks, jax.random.split(k_reset, num_envs),
+                                 route_length=route_length)
     names = EPISODE_METRICS
     latched = {k: jnp.zeros((num_envs,)) for k in names + ("length",)}
     finished = jnp.zeros((num_envs,), bool)
@@ -316,7 +317,7 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
              families: Optional[Sequence[str]] = None, difficulty: Optional[float] = None,
              tasks: Optional[terrain.Task] = None, labels: Optional[Sequence[str]] = None,
              deterministic: bool = True, max_steps: Optional[int] = None,
-             verbose: bool = True) -> EvalResult:
+             route_lengths=None, verbose: bool = True) -> EvalResult:
   """Exactly one episode per environment (module doc).
 
   Args:
@@ -330,12 +331,17 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
       environment each, grouped by ``labels`` in the table.
     deterministic: passed to policies that take it (mean action).
     max_steps: cap on the episode length (default: the longest time limit
-      any task of the config can get, so every episode ends by itself).
+      any task of the config can get, or of these tasks and route lengths,
+      so every episode ends by itself).
+    route_lengths: optional (num_envs,) metres, with ``tasks``: each time
+      limit allows for max(d_0, route length) (``env.reset_from_tasks``;
+      ``scenes.route_lengths`` for winding scenes).
     verbose: print the table.
   """
   if not isinstance(env, NavEnv):
     raise ValueError(f"env={env!r} is invalid: accepted values are env.NavEnv instances")
   k_tasks, k_run = jax.random.split(key)
+  given_tasks = tasks
   if tasks is None:
     if not isinstance(envs_per_family, (int, np.integer)) or envs_per_family < 1:
       raise ValueError(f"envs_per_family={envs_per_family!r} is invalid: accepted range is "
@@ -349,13 +355,28 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
       raise ValueError(f"labels of shape {labels.shape} are invalid: accepted is one label per "
                        f"task, shape ({n},)")
   num_envs = int(tasks.family.shape[0])
-  cap = env.config.max_time_limit_steps if max_steps is None else int(max_steps)
+  if route_lengths is not None:
+    if given_tasks is None:
+      raise ValueError("route_lengths is invalid without tasks: accepted is one route length "
+                       "per given task")
+    route_lengths = np.asarray(route_lengths, np.float32)
+    if route_lengths.shape != (num_envs,) or np.any(route_lengths < 0):
+      raise ValueError(f"route_lengths of shape {route_lengths.shape} is invalid: accepted is "
+                       f"one length >= 0 (or inf) per task, shape ({num_envs},)")
+  if max_steps is not None:
+    cap = int(max_steps)
+  else:
+    cap = env.config.max_time_limit_steps
+    if route_lengths is not None:
+      cap = max(cap, longest_time_limit(env.config, tasks, route_lengths))
   if cap < 1:
     raise ValueError(f"max_steps={max_steps!r} is invalid: accepted range is integers in [1, inf)")
   cache_key = (env.config, policy, num_envs, cap, bool(deterministic))
   if cache_key not in _EVAL_CACHE:
     _EVAL_CACHE[cache_key] = _make_eval(env, policy, num_envs, cap, bool(deterministic))
-  latched, finished, _ = jax.device_get(_EVAL_CACHE[cache_key](params, k_run, tasks))
+  route = (jnp.asarray(route_lengths) if route_lengths is not None
+           else jnp.full((num_envs,), jnp.inf, jnp.float32))
+  latched, finished, _ = jax.device_get(_EVAL_CACHE[cache_key](params, k_run, tasks, route))
   if not np.asarray(finished).all():
     raise RuntimeError("evaluate: some episodes did not end within max_steps (bug: the step "
                        "cap truncates every episode)")

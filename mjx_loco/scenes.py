@@ -76,9 +76,13 @@ three path checks dominate, forest's dart throwing is O(candidates^2)).
 Generate evaluation tasks once, not per step.
 
 Time limits. The environment's limit is ``time_limit_factor * d0 /
-time_limit_speed``; ``rollout.evaluate`` caps episodes at the longest limit
-of the environment's ``terrain.d0``: pass ``max_steps=max_episode_steps(
-env.config, tasks)`` when scene tasks may be longer.
+time_limit_speed``, d0 the straight-line distance. A maze's or an office's
+route is longer than d0, so the evaluation scripts pass each task's shortest
+walkable route (``route_lengths``, ``terrain.route_length``) to
+``rollout.evaluate(route_lengths=)``: the limit then allows for
+max(d0, route) at the same speed, twice over, and ``max_episode_steps(
+env.config, tasks, routes)`` is the step cap that lets every episode end by
+itself. ``python -m mjx_loco.scenes --routes N`` prints route / d0 per scene.
 
 Preview: ``python -m mjx_loco.scenes --preview OUT_DIR`` writes one PNG per
 scene (heights, start and heading, target, a feasible path, the people's
@@ -99,7 +103,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import heightfield, terrain
-from mjx_loco.env import ObstaclePaths, obstacle_xy
+from mjx_loco.env import ObstaclePaths, longest_time_limit, obstacle_xy
 from mjx_loco.heightfield import GridConfig
 from mjx_loco.terrain import Bounds, TerrainConfig
 
@@ -396,9 +400,33 @@ def param(task: SceneTask, name: str) -> jax.Array:
   return task.params[PARAM_NAMES[scene].index(name)]
 
 
-def max_episode_steps(env_config, tasks) -> int:
-  """The longest time limit of these tasks under an env config (``evaluate``'s max_steps)."""
-  return int(np.max(np.asarray(env_config.time_limit_steps(jnp.asarray(tasks.d0)))))
+def max_episode_steps(env_config, tasks, route_lengths=None) -> int:
+  """The longest time limit of these tasks under an env config, with optional
+  route lengths (``evaluate``'s max_steps)."""
+  return longest_time_limit(env_config, tasks, route_lengths)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _route_lengths(cfg: TerrainConfig, heights, starts, targets):
+  return jax.vmap(lambda h, s, t: terrain.route_length(cfg, h, s, t))(heights, starts, targets)
+
+
+def route_lengths(cfg: SceneConfig, tasks, batch: int = 64) -> np.ndarray:
+  """(num_tasks,) metres: each task's shortest walkable route from start to
+  target (``terrain.route_length``), for time limits that allow for the
+  route (``rollout.evaluate(route_lengths=)``). Batches of ``batch`` tasks
+  (one compilation per batch size)."""
+  if not (isinstance(batch, int) and batch >= 1):
+    raise ValueError(f"batch={batch!r} is invalid: accepted range is integers in [1, inf)")
+  n = int(np.asarray(tasks.d0).shape[0])
+  size = min(batch, n)
+  out = []
+  for i in range(0, n, size):
+    idx = np.minimum(np.arange(i, i + size), n - 1)  # the last batch padded: one shape
+    got = _route_lengths(cfg.terrain, jnp.asarray(tasks.heights)[idx],
+                         jnp.asarray(tasks.start)[idx, :2], jnp.asarray(tasks.target)[idx, :2])
+    out.append(np.asarray(got)[:min(n, i + size) - i])
+  return np.concatenate(out)
 
 
 class _Scene(NamedTuple):
@@ -1374,6 +1402,28 @@ def preview(out_dir: Optional[str], cfg: SceneConfig = SceneConfig(), seed: int 
   return tasks
 
 
+def route_stats(cfg: SceneConfig, seed: int, names: Sequence[str], n: int) -> dict:
+  """{scene: {mean, max, reachable}}: route / d0 over ``n`` tasks per scene
+  (``evaluation_scenes``' keys for ``PRNGKey(seed)``)."""
+  tasks, labels = evaluation_scenes(jax.random.PRNGKey(seed), cfg, n, names)
+  ratio = route_lengths(cfg, tasks) / np.asarray(tasks.d0)
+  out = {}
+  for name in names:
+    r = ratio[labels == name]
+    ok = np.isfinite(r)
+    out[name] = dict(mean=float(np.mean(r[ok])) if ok.any() else math.nan,
+                     max=float(np.max(r[ok])) if ok.any() else math.nan,
+                     reachable=float(np.mean(ok)))
+  return out
+
+
+def print_route_stats(cfg: SceneConfig, seed: int, names: Sequence[str], n: int) -> None:
+  print(f"shortest walkable route / d0, {n} tasks per scene (seed {seed}):")
+  for name, st in route_stats(cfg, seed, names, n).items():
+    print(f"  {name:12s} mean {st['mean']:.2f}  max {st['max']:.2f}  "
+          f"reachable {st['reachable']:.0%}")
+
+
 def main(argv: Optional[Sequence[str]] = None) -> None:
   parser = argparse.ArgumentParser(
       prog="python -m mjx_loco.scenes",
@@ -1389,9 +1439,14 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
   parser.add_argument("--size", type=float, nargs=2, default=None, metavar=("X", "Y"),
                       help="grid extent in metres (default 12 12)")
   parser.add_argument("--cell", type=float, default=None, help="grid cell in metres (default 0.04)")
+  parser.add_argument("--routes", type=int, default=None, metavar="N",
+                      help="print, per scene, N tasks' shortest walkable route / d0 (what the "
+                           "evaluation time limits allow for; seed --seed)")
   args = parser.parse_args(argv)
-  if not args.preview and not args.montage:
-    parser.error("nothing to do: give --preview OUT_DIR and/or --montage FILE.png")
+  if not args.preview and not args.montage and args.routes is None:
+    parser.error("nothing to do: give --preview OUT_DIR, --montage FILE.png and/or --routes N")
+  if args.routes is not None and args.routes < 1:
+    parser.error(f"--routes={args.routes} is invalid: accepted range is [1, inf)")
   grid_kw = {}
   if args.size:
     grid_kw.update(size_x=args.size[0], size_y=args.size[1])
@@ -1401,6 +1456,10 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     cfg = SceneConfig(terrain=TerrainConfig(grid=GridConfig(**grid_kw)))
   except ValueError as e:
     parser.error(str(e))
+  if args.routes is not None:
+    print_route_stats(cfg, args.seed, args.scenes, args.routes)
+  if not args.preview and not args.montage:
+    return
   tasks = preview(args.preview, cfg, args.seed, args.scenes, args.montage)
   for name, task in tasks.items():
     print(f"{name:12s} stage={int(task.params[-1])} feasible={bool(task.feasible)} "

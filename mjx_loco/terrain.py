@@ -1077,6 +1077,91 @@ def path_check(cfg: TerrainConfig, h: jax.Array, start_xy: jax.Array,
   return reach[r, c]
 
 
+def _relax_line(dist: jax.Array, link: jax.Array, step: float, axis: int,
+                reverse: bool) -> jax.Array:
+  """d[i] = min(d[i], d[i-1] + step) along ``axis`` wherever ``link[i]`` (the
+  edge between i-1 and i is walkable); i+1 instead of i-1 when ``reverse``.
+
+  The min-plus recurrence d[i] = min(s[i], a[i] + d[i-1]), a[i] = step on a
+  link and inf elsewhere, composes associatively as (s_a, a_a) then
+  (s_b, a_b) -> (min(s_b, a_b + s_a), a_a + a_b): a log-depth scan, like
+  ``_spread``'s, so a whole line is relaxed in one go.
+  """
+  if reverse:  # the edge (i, i+1) is link[i + 1]
+    n = link.shape[axis]
+    pad = [(0, 0), (0, 0)]
+    pad[axis] = (0, 1)
+    link = jax.lax.slice_in_dim(jnp.pad(link, pad, constant_values=False), 1, n + 1, axis=axis)
+  add = jnp.where(link, jnp.float32(step), jnp.inf)
+
+  def combine(a, b):
+    sa, aa = a
+    sb, ab = b
+    return jnp.minimum(sb, ab + sa), aa + ab
+
+  out, _ = jax.lax.associative_scan(combine, (dist, add), reverse=reverse, axis=axis)
+  return out
+
+
+def _shifted(x: jax.Array, dr: int, dc: int, fill) -> jax.Array:
+  """y[r, c] = x[r - dr, c - dc] (``fill`` off the grid)."""
+  nr, nc = x.shape
+  x = jnp.pad(x, ((1, 1), (1, 1)), constant_values=fill)
+  return jax.lax.slice(x, (1 - dr, 1 - dc), (1 - dr + nr, 1 - dc + nc))
+
+
+def _relax_round(dist: jax.Array, walk: jax.Array, step: float) -> jax.Array:
+  """Relax every row and column, then every diagonal, both ways (one round)."""
+  for axis in (1, 0):
+    link = walk & _shifted(walk, 1 - axis, axis, False)
+    for reverse in (False, True):
+      dist = _relax_line(dist, link, step, axis, reverse)
+  nc = walk.shape[1]
+  for flip in (False, True):  # anti-diagonals, then diagonals (columns flipped)
+    w = walk[:, ::-1] if flip else walk
+    d = dist[:, ::-1] if flip else dist
+    # The anti-diagonal edge (r-1, c+1) -> (r, c), no corner cutting (as
+    # find_path_np): both ends and both corners walkable. _skew makes
+    # anti-diagonals columns.
+    link = (w & _shifted(w, 1, -1, False) & _shifted(w, 1, 0, False)
+            & _shifted(w, 0, -1, False))
+    d, link = _skew(d, jnp.inf), _skew(link, False)
+    for reverse in (False, True):
+      d = _relax_line(d, link, step * math.sqrt(2), 0, reverse)
+    d = _unskew(d, nc)
+    dist = jnp.minimum(dist, d[:, ::-1] if flip else d)
+  return dist
+
+
+def route_length(cfg: TerrainConfig, h: jax.Array, start_xy: jax.Array,
+                 target_xy: jax.Array) -> jax.Array:
+  """Length (m) of the shortest 8-connected path over the walkable coarse nodes
+  from the start's node to the target's (inf if none): the route
+  ``path_check`` accepts, measured. Jittable and vmappable.
+
+  Steps cost the node spacing (diagonals sqrt(2) x, no corner cutting).
+  Each round relaxes whole rows, columns and diagonals (min-plus scans), so
+  a route needs about one round per change of direction; at the fixed point
+  every edge is relaxed and the distances are exact shortest paths on that
+  graph (capped at ``cfg.path_max_sweeps`` rounds: beyond it, an upper bound).
+  """
+  walk = walkable_nodes(cfg, h)
+  st = cfg.path_stride * cfg.grid.cell
+  r, c = coarse_node(cfg, start_xy)
+  dist0 = jnp.full(walk.shape, jnp.inf, jnp.float32).at[r, c].set(
+      jnp.where(walk[r, c], 0.0, jnp.inf))
+
+  def body(state):
+    dist, _, it = state
+    new = jnp.where(walk, _relax_round(dist, walk, st), jnp.inf)
+    return new, jnp.any(new < dist), it + 1
+
+  dist, _, _ = jax.lax.while_loop(lambda s: s[1] & (s[2] < cfg.path_max_sweeps), body,
+                                  (dist0, jnp.array(True), jnp.array(0)))
+  tr, tc = coarse_node(cfg, target_xy)
+  return dist[tr, tc]
+
+
 def repair_corridor(cfg: TerrainConfig, h: jax.Array, lay: Layout) -> jax.Array:
   """Carve a straight walkable corridor: a ramp from the start to the target level."""
   g = cfg.grid
