@@ -271,7 +271,9 @@ def episode(nav, built):
   rows += people_variants(built["dynamic_env"])
   tasks = jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *rows)
   n = len(rows)
-  state = jax.jit(nav.reset_from_tasks)(tasks, jax.random.split(jax.random.PRNGKey(1), n))
+  routes = scenes.route_lengths(CFG, tasks)
+  state = jax.jit(nav.reset_from_tasks)(tasks, jax.random.split(jax.random.PRNGKey(1), n),
+                                        route_length=jnp.asarray(routes))
   step = jax.jit(nav.step_batch)
   action = jnp.tile(jnp.asarray(nav.stand_action()), (n, 1))
   states = [state]
@@ -280,9 +282,54 @@ def episode(nav, built):
   host = [jax.device_get(dict(mocap=s.pipeline_state.mocap_pos, lidar=s.obs["lidar"],
                               done=s.done, fall=s.metrics["fall"], steps=s.info["steps"],
                               nonfinite=s.info["nonfinite"], obs=s.obs,
-                              hfield=s.info["hfield"], qpos=s.pipeline_state.qpos))
+                              hfield=s.info["hfield"], qpos=s.pipeline_state.qpos,
+                              time_limit=s.info["time_limit"]))
           for s in states]
+  host[0]["routes"] = routes
   return tasks, host
+
+
+def test_time_limits_allow_for_the_shortest_route(nav, episode):
+  tasks, host = episode
+  routes, d0 = host[0]["routes"], np.asarray(tasks.d0)
+  n_scenes = len(scenes.SCENES)
+  assert np.isfinite(routes).all()   # every scene task is feasible: it has a route
+  # a route is never much shorter than the straight line (node rounding)
+  assert np.all(routes >= d0 - 2 * TERRAIN.path_stride * GRID.cell)
+  # the maze's corridors wind: its route is longer than d0
+  assert routes[scenes.SCENES.index("maze")] > 1.1 * d0[scenes.SCENES.index("maze")]
+  expected = nav.config.time_limit_steps(jnp.maximum(jnp.asarray(d0), jnp.asarray(routes)))
+  np.testing.assert_array_equal(host[0]["time_limit"], np.asarray(expected))
+  assert np.any(host[0]["time_limit"][:n_scenes] > np.asarray(
+      nav.config.time_limit_steps(jnp.asarray(d0)))[:n_scenes])
+  assert scenes.max_episode_steps(nav.config, tasks, routes) == int(np.max(expected))
+  # no route (inf) keeps d0's limit
+  no_route = E.time_limit_distance(d0[:2], np.array([np.inf, 0.0], np.float32))
+  np.testing.assert_array_equal(np.asarray(no_route), d0[:2])
+
+
+def test_route_stats_per_scene(monkeypatch, built, capsys):
+  names = ["maze", "continuous"]
+
+  def fake_scenes(key, cfg, n, names_):  # the built tasks, n copies each
+    rows = [built[name] for name in names_ for _ in range(n)]
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *rows)
+    return stacked, np.repeat(np.array(names_), n)
+
+  monkeypatch.setattr(scenes, "evaluation_scenes", fake_scenes)
+  stats = scenes.route_stats(CFG, SEED, names, 2)
+  assert list(stats) == names
+  for name in names:
+    ratio = scenes.route_lengths(CFG, fake_scenes(None, CFG, 1, [name])[0])[0] / float(
+        built[name].d0)
+    assert stats[name]["mean"] == pytest.approx(ratio) == stats[name]["max"]
+    assert stats[name]["reachable"] == 1.0
+  assert stats["maze"]["mean"] > stats["continuous"]["mean"] >= 0.95
+  scenes.print_route_stats(CFG, SEED, names, 2)
+  out = capsys.readouterr().out
+  assert "maze" in out and "reachable 100%" in out
+  with pytest.raises(SystemExit):
+    scenes.main(["--routes", "0"])
 
 
 def test_every_scene_steps_in_the_environment(nav, episode):

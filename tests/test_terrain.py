@@ -478,6 +478,79 @@ def test_path_check_walls_steps_and_gaps():
   assert bool(check(fixed))
 
 
+def dijkstra_route(walk, s, t, step):
+  """Reference: shortest 8-connected route over ``walk`` (diagonals sqrt(2) x,
+  no corner cutting), by Dijkstra; inf if none."""
+  import heapq
+  best = {s: 0.0}
+  queue = [(0.0, s)]
+  while queue:
+    d, (r, c) = heapq.heappop(queue)
+    if (r, c) == t:
+      return d
+    if d > best[(r, c)]:
+      continue
+    for dr in (-1, 0, 1):
+      for dc in (-1, 0, 1):
+        rr, cc = r + dr, c + dc
+        if not (dr or dc) or not (0 <= rr < walk.shape[0] and 0 <= cc < walk.shape[1]):
+          continue
+        if not walk[rr, cc] or (dr and dc and not (walk[r + dr, c] and walk[r, c + dc])):
+          continue
+        nd = d + step * (math.sqrt(2) if dr and dc else 1.0)
+        if nd < best.get((rr, cc), math.inf):
+          best[(rr, cc)] = nd
+          heapq.heappush(queue, (nd, (rr, cc)))
+  return math.inf
+
+
+def test_route_length_is_the_shortest_walkable_route():
+  cfg = T.TerrainConfig(grid=GridConfig(size_x=4.0, size_y=4.0, cell=0.04), d0=B(1.0, 2.0))
+  step = cfg.path_stride * cfg.grid.cell
+  x, y = vertex_xy(cfg.grid)
+  route = jax.jit(jax.vmap(lambda h, s, t: T.route_length(cfg, h, s, t)))
+  rng = np.random.default_rng(3)
+  heights, starts, targets = [], [], []
+  for k in range(12):  # random walls and pillars, too high to climb
+    h = np.zeros(cfg.grid.shape, np.float32)
+    for _ in range(int(rng.integers(0, 25))):
+      r, c = rng.integers(0, cfg.grid.nrow - 8, size=2)
+      h[r:r + rng.integers(1, 10), c:c + rng.integers(1, 10)] = 0.5
+    heights.append(h)
+    starts.append(rng.uniform(-1.5, 1.5, 2))
+    targets.append(rng.uniform(-1.5, 1.5, 2))
+  # a serpentine: walls from alternate sides, the route 3 x the straight line
+  serp = np.zeros(cfg.grid.shape, np.float32)
+  for i, xw in enumerate((-0.8, 0.0, 0.8)):
+    serp[(np.abs(x - xw) < 0.06) & ((y > -0.9) if i % 2 else (y < 0.9))] = 0.5
+  heights += [np.zeros(cfg.grid.shape, np.float32), serp]
+  # (node coordinates, not halfway between two: jit and eager may round a
+  # tie differently)
+  starts += [np.array([-1.2, -1.2]), np.array([-1.44, 0.0])]
+  targets += [np.array([1.2, 0.8]), np.array([1.44, 0.0])]
+  got = np.asarray(route(jnp.asarray(np.stack(heights)), jnp.asarray(np.stack(starts), jnp.float32),
+                         jnp.asarray(np.stack(targets), jnp.float32)))
+  found = 0
+  for k, (h, s, t) in enumerate(zip(heights, starts, targets)):
+    walk = np.asarray(T.walkable_nodes(cfg, jnp.asarray(h)))
+    sn = tuple(int(v) for v in T.coarse_node(cfg, jnp.asarray(s, jnp.float32)))
+    tn = tuple(int(v) for v in T.coarse_node(cfg, jnp.asarray(t, jnp.float32)))
+    ref = dijkstra_route(walk, sn, tn, step) if walk[sn] else math.inf
+    reach = bool(T.path_check(cfg, jnp.asarray(h), jnp.asarray(s, jnp.float32),
+                              jnp.asarray(t, jnp.float32)))
+    assert np.isfinite(got[k]) == reach  # the same routes path_check accepts
+    if math.isinf(ref):
+      assert math.isinf(got[k])
+    else:
+      found += 1
+      assert got[k] == pytest.approx(ref, rel=1e-5), k
+  assert found >= 8
+  # flat: the octile distance between the two nodes (30 and 25 steps apart)
+  assert got[-2] == pytest.approx(step * (25 * math.sqrt(2) + 5), rel=1e-5)
+  # the serpentine's route winds round both wall ends: far longer than d0
+  assert got[-1] > 2.5 * 2.8
+
+
 # ----------------------------------------------------------------------------
 # 1024 mixed tasks: one compile, statistics, feasibility
 
