@@ -149,3 +149,29 @@ def test_policy_protocol_dispatch():
   obs = {"proprio": jnp.ones((2, 3))}
   np.testing.assert_array_equal(np.asarray(policy(2.0, obs, None, deterministic=True)), 2.0)
   np.testing.assert_array_equal(np.asarray(policy(2.0, obs, None)), 3.0)
+
+
+def test_evaluate_takes_route_lengths_for_given_tasks(nav, evaluations):
+  out, _ = evaluations
+  policy, stand = R.stand_still_policy(nav)
+  families = ("flat", "stairs_down")
+  k_tasks, _ = jax.random.split(jax.random.PRNGKey(5))
+  tasks, labels = R.evaluation_tasks(nav, k_tasks, 2, families)
+  before = R.TRACE_COUNTS["evaluate"]
+  # Routes no longer than d0 change nothing: the same episodes, no new compile.
+  res = R.evaluate(nav, policy, stand, jax.random.PRNGKey(5), tasks=tasks, labels=labels,
+                   route_lengths=np.zeros(4), max_steps=60, verbose=False)
+  assert R.TRACE_COUNTS["evaluate"] == before
+  for k in res.episodes:
+    np.testing.assert_array_equal(res.episodes[k], out["stand"].episodes[k], err_msg=k)
+  # The default cap grows with the routes, so every episode can end by itself.
+  d0 = np.asarray(tasks.d0)
+  longer = 3.0 * d0.max() * np.ones(4, np.float32)
+  assert E.longest_time_limit(nav.config, tasks, longer) > nav.config.max_time_limit_steps
+  assert E.longest_time_limit(nav.config, tasks, longer) == int(
+      nav.config.time_limit_steps(jnp.float32(longer[0])))
+  for kw, text in ((dict(route_lengths=np.zeros(4)), "route_lengths is invalid without tasks"),
+                   (dict(tasks=tasks, route_lengths=np.zeros(3)), r"shape \(3,\) is invalid"),
+                   (dict(tasks=tasks, route_lengths=-np.ones(4)), "one length >= 0")):
+    with pytest.raises(ValueError, match=text):
+      R.evaluate(nav, policy, stand, jax.random.PRNGKey(5), **kw)
