@@ -82,7 +82,11 @@ walkable route (``route_lengths``, ``terrain.route_length``) to
 ``rollout.evaluate(route_lengths=)``: the limit then allows for
 max(d0, route) at the same speed, twice over, and ``max_episode_steps(
 env.config, tasks, routes)`` is the step cap that lets every episode end by
-itself. ``python -m mjx_loco.scenes --routes N`` prints route / d0 per scene.
+itself. ``python -m mjx_loco.scenes --routes N`` prints route / d0 per scene;
+``--routes 32`` on the default grid (seed 0): maze mean 1.83, max 4.20;
+office_2 1.49, max 3.32; office_1 1.35, max 2.69; dynamic_env, cliff 1.17;
+forest, mountain, continuous 1.06-1.08. With d0 alone, the worst maze task
+would have asked for 2.1 m/s along its route.
 
 Preview: ``python -m mjx_loco.scenes --preview OUT_DIR`` writes one PNG per
 scene (heights, start and heading, target, a feasible path, the people's
