@@ -54,3 +54,37 @@ def test_each_process_writes_and_reads_its_own_directory(tmp_path):
     assert sorted(os.listdir(g["dir"])) == ["2", "3", "4"]
   assert os.path.exists(os.path.join(got[0]["dir"], "4", "_CHECKPOINT_METADATA"))  # orbax
   assert os.path.exists(os.path.join(got[1]["dir"], "4", "state.npz"))
+
+
+def test_a_taken_port_reruns_the_job_other_failures_do_not(monkeypatch):
+  import gloo
+  import pytest
+
+  class Proc:
+    def __init__(self, rc):
+      self.returncode = rc
+
+  calls = []
+
+  def fake(outcomes):
+    def run_once(script, num_processes, timeout, local_devices):
+      rc, err = outcomes[len(calls)]
+      calls.append(rc)
+      return [Proc(rc), Proc(0)], [('{"i": %d}' % len(calls), err), ('{"i": 0}', "")]
+    return run_once
+
+  # grpc's message when another process bound the probed port first
+  taken = (-11, "add_port.cc:83] Failed to add port to server: No address added")
+  monkeypatch.setattr(gloo, "_run_once", fake([taken, (0, "")]))
+  assert gloo.run_processes("pass") == [{"i": 2}, {"i": 0}]
+  assert calls == [-11, 0]
+  calls.clear()
+  monkeypatch.setattr(gloo, "_run_once", fake([(1, "ZeroDivisionError")]))
+  with pytest.raises(AssertionError, match="ZeroDivisionError"):
+    gloo.run_processes("pass")
+  assert calls == [1]
+  calls.clear()
+  monkeypatch.setattr(gloo, "_run_once", fake([taken] * 3))
+  with pytest.raises(AssertionError, match="Failed to add port"):
+    gloo.run_processes("pass", attempts=3)
+  assert calls == [-11] * 3
