@@ -240,6 +240,14 @@ def episode_task(env, scene: Optional[str] = None, family: Optional[str] = None,
   return tasks, family, ""
 
 
+def scene_route_length(env, tasks) -> np.ndarray:
+  """(1,) metres: a scene task's shortest walkable route, which its time limit
+  allows for in the evaluation (``scenes.route_lengths``); the same here."""
+  from mjx_loco import scenes
+  scfg, _ = scene_config_for(env.config.terrain)
+  return scenes.route_lengths(scfg, tasks)
+
+
 # ----------------------------------------------------------------------------
 # The episode (jitted, one environment)
 
@@ -255,8 +263,8 @@ def _make_episode(env, policy):
   from mjx_loco import rollout
   from mjx_loco.env import EPISODE_METRICS
 
-  def start(key, tasks):
-    return env.reset_from_tasks(tasks, jax.random.split(key, 1))
+  def start(key, tasks, route_length):
+    return env.reset_from_tasks(tasks, jax.random.split(key, 1), route_length=route_length)
 
   def chunk(params, state, key):
     def body(state, k):
@@ -271,9 +279,12 @@ def _make_episode(env, policy):
   return jax.jit(start), jax.jit(chunk)
 
 
-def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 10.0) -> dict:
+def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 10.0,
+                   route_length=None) -> dict:
   """One deterministic episode of one environment on ``tasks`` (leading axis
-  1) until it ends or ``seconds`` pass; host arrays: ``qpos`` and ``mocap``
+  1) until it ends or ``seconds`` pass; ``route_length`` (shape (1,),
+  optional): the time limit allows for it, as in the scene evaluation
+  (``scene_route_length``). Host arrays: ``qpos`` and ``mocap``
   (steps + 1 rows: the start, then after each policy step), ``steps``,
   ``done``, ``metrics`` (the episode's, where done), ``hfield``, ``target``,
   ``dt``. Runs in compiled chunks of ``CHUNK_STEPS`` (compiled once per env
@@ -286,7 +297,8 @@ def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 1
     _EPISODE_CACHE[cache_key] = _make_episode(env, policy)
   start, chunk = _EPISODE_CACHE[cache_key]
   k_start, k_run = jax.random.split(jax.random.PRNGKey(seed))
-  state = start(k_start, tasks)
+  route = np.full((1,), np.inf, np.float32) if route_length is None else route_length
+  state = start(k_start, tasks, np.asarray(route, np.float32))
   first = jax.device_get(dict(qpos=state.pipeline_state.qpos[0],
                               mocap=state.pipeline_state.mocap_pos[0],
                               hfield=state.info["hfield"][0], target=tasks.target[0]))
@@ -454,7 +466,8 @@ def render_policy(run_dir: str, out: Optional[str] = None, strip: Optional[str] 
   tasks, label, note = episode_task(env, scene, family, seed)
   if note and verbose:
     print(note)
-  episode = record_episode(env, run.policy, params, tasks, seed, seconds)
+  route = scene_route_length(env, tasks) if scene is not None else None
+  episode = record_episode(env, run.policy, params, tasks, seed, seconds, route)
   frames = render_episode(env.config, episode, fps, width, height)
   if out is not None:
     write_video(out, frames, fps)

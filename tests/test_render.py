@@ -113,6 +113,13 @@ def test_scene_clip_with_people(gl, loaded, tmp_path):
   assert active.any()
   moved = np.linalg.norm(episode["mocap"][-1] - episode["mocap"][0], axis=-1)
   assert (moved[active] > 0.05).all() and (moved[~active] == 0).all()
+  # The clip's time limit allows for the route, as in the scene evaluation;
+  # a clip shorter than either limit is the same episode.
+  route = render.scene_route_length(env, tasks)
+  assert route.shape == (1,) and np.isfinite(route).all()
+  assert route[0] >= 0.9 * float(np.asarray(tasks.d0)[0])
+  again = render.record_episode(env, loaded[0].policy, loaded[1], tasks, 0, SECONDS, route)
+  np.testing.assert_array_equal(again["qpos"], episode["qpos"])
 
 
 def test_scene_config_fits_the_run_grid(loaded):
