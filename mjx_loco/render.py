@@ -287,7 +287,7 @@ def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 1
   (``scene_route_length``). Host arrays: ``qpos`` and ``mocap``
   (steps + 1 rows: the start, then after each policy step), ``steps``,
   ``done``, ``metrics`` (the episode's, where done), ``hfield``, ``target``,
-  ``dt``. Runs in compiled chunks of ``CHUNK_STEPS`` (compiled once per env
+  ``time_limit`` (policy steps), ``dt``. Runs in compiled chunks of ``CHUNK_STEPS`` (compiled once per env
   config and policy, whatever ``seconds``)."""
   import jax
   dt = env.config.control_dt
@@ -301,7 +301,8 @@ def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 1
   state = start(k_start, tasks, np.asarray(route, np.float32))
   first = jax.device_get(dict(qpos=state.pipeline_state.qpos[0],
                               mocap=state.pipeline_state.mocap_pos[0],
-                              hfield=state.info["hfield"][0], target=tasks.target[0]))
+                              hfield=state.info["hfield"][0], target=tasks.target[0],
+                              time_limit=state.info["time_limit"][0]))
   parts, done_at, steps, i = [], None, 0, 0
   while steps < num_steps and done_at is None:
     state, out = chunk(params, state, jax.random.fold_in(k_run, i))
@@ -320,7 +321,8 @@ def record_episode(env, policy, params, tasks, seed: int = 0, seconds: float = 1
   return dict(qpos=np.concatenate([np.asarray(first["qpos"])[None], cat("qpos")[:steps]]),
               mocap=np.concatenate([np.asarray(first["mocap"])[None], cat("mocap")[:steps]]),
               steps=steps, done=done, metrics=metrics if done else {},
-              hfield=np.asarray(first["hfield"]), target=np.asarray(first["target"]), dt=dt)
+              hfield=np.asarray(first["hfield"]), target=np.asarray(first["target"]),
+              time_limit=int(first["time_limit"]), dt=dt)
 
 
 def outcome(episode: dict) -> str:

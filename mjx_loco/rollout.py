@@ -360,7 +360,7 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
       raise ValueError("route_lengths is invalid without tasks: accepted is one route length "
                        "per given task")
     route_lengths = np.asarray(route_lengths, np.float32)
-    if route_lengths.shape != (num_envs,) or np.any(route_lengths < 0):
+    if route_lengths.shape != (num_envs,) or not np.all(route_lengths >= 0):  # NaN too
       raise ValueError(f"route_lengths of shape {route_lengths.shape} is invalid: accepted is "
                        f"one length >= 0 (or inf) per task, shape ({num_envs},)")
   if max_steps is not None:

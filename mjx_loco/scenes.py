@@ -424,11 +424,13 @@ def route_lengths(cfg: SceneConfig, tasks, batch: int = 64) -> np.ndarray:
     raise ValueError(f"batch={batch!r} is invalid: accepted range is integers in [1, inf)")
   n = int(np.asarray(tasks.d0).shape[0])
   size = min(batch, n)
+  # Once, not per batch: host tasks would otherwise be copied whole each time.
+  heights = jnp.asarray(tasks.heights)
+  starts, targets = jnp.asarray(tasks.start)[:, :2], jnp.asarray(tasks.target)[:, :2]
   out = []
   for i in range(0, n, size):
     idx = np.minimum(np.arange(i, i + size), n - 1)  # the last batch padded: one shape
-    got = _route_lengths(cfg.terrain, jnp.asarray(tasks.heights)[idx],
-                         jnp.asarray(tasks.start)[idx, :2], jnp.asarray(tasks.target)[idx, :2])
+    got = _route_lengths(cfg.terrain, heights[idx], starts[idx], targets[idx])
     out.append(np.asarray(got)[:min(n, i + size) - i])
   return np.concatenate(out)
 

@@ -120,6 +120,10 @@ def test_scene_clip_with_people(gl, loaded, tmp_path):
   assert route[0] >= 0.9 * float(np.asarray(tasks.d0)[0])
   again = render.record_episode(env, loaded[0].policy, loaded[1], tasks, 0, SECONDS, route)
   np.testing.assert_array_equal(again["qpos"], episode["qpos"])
+  d0 = np.asarray(tasks.d0)
+  assert episode["time_limit"] == int(env.config.time_limit_steps(np.float32(d0[0])))
+  assert again["time_limit"] == int(env.config.time_limit_steps(
+      np.float32(max(d0[0], route[0]))))
 
 
 def test_scene_config_fits_the_run_grid(loaded):

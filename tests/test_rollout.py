@@ -172,6 +172,7 @@ def test_evaluate_takes_route_lengths_for_given_tasks(nav, evaluations):
       nav.config.time_limit_steps(jnp.float32(longer[0])))
   for kw, text in ((dict(route_lengths=np.zeros(4)), "route_lengths is invalid without tasks"),
                    (dict(tasks=tasks, route_lengths=np.zeros(3)), r"shape \(3,\) is invalid"),
-                   (dict(tasks=tasks, route_lengths=-np.ones(4)), "one length >= 0")):
+                   (dict(tasks=tasks, route_lengths=-np.ones(4)), "one length >= 0"),
+                   (dict(tasks=tasks, route_lengths=np.full(4, np.nan)), "one length >= 0")):
     with pytest.raises(ValueError, match=text):
       R.evaluate(nav, policy, stand, jax.random.PRNGKey(5), **kw)
