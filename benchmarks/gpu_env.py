@@ -29,7 +29,8 @@ Compilation dominates a GPU sweep (minutes per size, host work), so
 ``precompile_sizes`` (``gpu_suite.py --precompile-env``) compiles every size
 at once in parallel subprocesses into the persistent cache
 (``MJX_LOCO_JAX_CACHE=DIR``, required), then the sizes are timed one after
-the other in this process, loading those programs from the cache; their
+the other, each in a fresh process (``run(isolate=True)``: a second size traced
+in one process misses the cache), loading those programs from the cache; their
 ``compile_plus_first_run_s`` is then a cache load plus one run, and each
 row names the cache in ``compile_cache``. On its own:
 ``MJX_LOCO_JAX_CACHE=DIR python benchmarks/gpu_env.py --compile-only --sizes N``.
@@ -252,23 +253,55 @@ def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 
   return dict(rows=rows, wall_s=round(time.perf_counter() - t0, 1), processes=len(procs))
 
 
+def _measure_in_subprocess(quick: bool, n: int, steps: int, episode_length: int, repeats: int,
+                           variants) -> dict:
+  """``measure`` one size in a fresh process (its output goes to ours) and
+  return its row. A process traces a size's programs the way the
+  ``--compile-only`` process that precompiled them did only when that size is
+  the first it traces: a second size traced in the same process lowers to
+  other text and misses the persistent cache (CPU, 6b7b6ef, sizes 2 and 4
+  precompiled in 32 s each: in one process size 2's plain step then took
+  5.1 s to load and run, size 4's 24.7 s, a recompile)."""
+  import subprocess
+  import tempfile
+  with tempfile.TemporaryDirectory() as tmp:
+    path = os.path.join(tmp, "row.json")
+    cmd = [sys.executable, os.path.abspath(__file__), "--sizes", str(n), "--steps", str(steps),
+           "--episode-length", str(episode_length), "--repeats", str(repeats),
+           "--variants", ",".join(variants), "--json", path] + (["--quick"] if quick else [])
+    proc = subprocess.run(cmd)
+    if proc.returncode != 0 or not os.path.exists(path):
+      raise RuntimeError(f"the process timing {n} envs exited with status {proc.returncode}")
+    with open(path) as f:
+      return json.load(f)["rows"][0]
+
+
 def run(report: dict, quick: bool, sizes=None, steps=None, episode_length: int = 100,
-        repeats: int = 3, variants=VARIANTS, save=None) -> None:
-  """Fill ``report`` (the gpu_suite section dict); see the module doc."""
+        repeats: int = 3, variants=VARIANTS, save=None, isolate: bool = False) -> None:
+  """Fill ``report`` (the gpu_suite section dict); see the module doc.
+
+  ``isolate``: time each size in its own process (``_measure_in_subprocess``
+  says why: after ``precompile_sizes`` every size then loads from the cache,
+  and each row's peak memory is its own)."""
   cfg = _config(quick)
   sizes, steps = _sizes_steps(quick, sizes, steps)
   check_variants(variants)  # before the loop, whose errors are recorded per size
   report["device"] = str(jax.devices()[0])
   report["preset"] = "tiny grid/physics, paper lidar/pool" if quick else "paper"
+  report["isolated_sizes"] = isolate
   rows = []
   for n in sizes:
     try:
-      rows.append(measure(cfg, n, steps, episode_length, repeats, variants,
-                          log=lambda d: print(json.dumps(dict(kind="env_progress", **d)),
-                                              flush=True)))
+      if isolate:  # the child prints its own progress and row lines
+        rows.append(_measure_in_subprocess(quick, n, steps, episode_length, repeats, variants))
+      else:
+        rows.append(measure(cfg, n, steps, episode_length, repeats, variants,
+                            log=lambda d: print(json.dumps(dict(kind="env_progress", **d)),
+                                                flush=True)))
     except Exception as e:  # e.g. out of memory at the largest size: record it
       rows.append(dict(num_envs=n, error=f"{type(e).__name__}: {str(e)[:500]}"))
-    print(json.dumps(dict(kind="env", **rows[-1])), flush=True)
+    if not isolate or "error" in rows[-1]:
+      print(json.dumps(dict(kind="env", **rows[-1])), flush=True)
     report["rows"] = rows
     ok = [r for r in rows if "error" not in r]
     overheads = [r["auto_reset_overhead"] for r in ok if "auto_reset_overhead" in r]

@@ -286,6 +286,7 @@ def main(argv=None):
       report["env_precompile"] = pre
       print(json.dumps(dict(kind="env_precompile", **pre)), flush=True)
       save()
+      env_kwargs["isolate"] = True  # every size from the cache: gpu_env.run says why
     run_optional(report, args.quick, "gpu_env", "env",
                  sizes=sizes if args.sizes else None, **env_kwargs)
     save()

@@ -135,26 +135,40 @@ def test_precompile_env_needs_the_cache_and_the_env_section(monkeypatch):
 
 
 def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
-  """``precompile_sizes`` compiles a size in a subprocess; a later process
-  timing the same size loads every program from the cache (it writes no new
-  entry) and its row names the cache."""
-  import subprocess
+  """``precompile_sizes`` compiles each size in its own subprocess; timing
+  the sizes one after the other (``run(isolate=True)``, each in a fresh
+  process: a second size traced in one process misses the cache) loads every
+  program from the cache, the second size's too (no new entry), and each
+  row names the cache."""
   import gpu_env
   cache = tmp_path / "cache"
   monkeypatch.setenv("MJX_LOCO_JAX_CACHE", str(cache))
-  pre = gpu_env.precompile_sizes(True, [2], variants=("plain",))
-  assert pre["processes"] == 1 and "error" not in pre["rows"][0], pre
-  assert pre["rows"][0]["num_envs"] == 2 and pre["rows"][0]["plain_compile_s"] > 0
+  pre = gpu_env.precompile_sizes(True, [2, 3], variants=("plain",))
+  assert pre["processes"] == 2 and not any("error" in r for r in pre["rows"]), pre
+  assert [r["num_envs"] for r in pre["rows"]] == [2, 3]
+  assert all(r["plain_compile_s"] > 0 for r in pre["rows"])
   entries = sorted(os.listdir(cache))
   assert entries  # the reset and the scan compile for over a second each on CPU
-  out = tmp_path / "env.json"
-  proc = subprocess.run([sys.executable, gpu_env.__file__, "--quick", "--sizes", "2", "--variants",
-                         "plain", "--repeats", "1", "--json", str(out)],
-                        capture_output=True, text=True)
-  assert proc.returncode == 0, proc.stderr[-2000:]
-  row = json.loads(out.read_text())["rows"][0]
-  assert row["compile_cache"] == str(cache) and row["plain"]["env_steps_per_s"] > 0
+  report = {}
+  gpu_env.run(report, True, sizes=[2, 3], steps=None, repeats=1, variants=("plain",),
+              isolate=True)
+  assert report["isolated_sizes"] is True
+  assert [r["num_envs"] for r in report["rows"]] == [2, 3], report
+  for row in report["rows"]:
+    assert row["compile_cache"] == str(cache) and row["plain"]["env_steps_per_s"] > 0
   assert sorted(os.listdir(cache)) == entries  # every compile was a cache hit
+
+
+def test_isolated_size_that_fails_is_recorded(monkeypatch):
+  """A size whose process fails is an error row, and the sweep goes on."""
+  import gpu_env
+  monkeypatch.setattr(gpu_env, "_measure_in_subprocess",
+                      lambda quick, n, *a: (_ for _ in ()).throw(RuntimeError(f"exit {n}"))
+                      if n == 2 else dict(num_envs=n, plain={}))
+  report = {}
+  gpu_env.run(report, True, sizes=[2, 5], variants=("plain",), isolate=True)
+  assert report["rows"][0] == dict(num_envs=2, error="RuntimeError: exit 2")
+  assert report["rows"][1]["num_envs"] == 5
 
 
 def test_precompile_that_overruns_its_time_is_killed_and_reported(tmp_path, monkeypatch):
