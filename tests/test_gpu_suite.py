@@ -178,3 +178,51 @@ def test_precompile_that_overruns_its_time_is_killed_and_reported(tmp_path, monk
   assert [r["num_envs"] for r in pre["rows"]] == [2, 3]
   for r in pre["rows"]:   # starting and compiling an MJX env takes far longer than 1 s
     assert r["error"].startswith("not compiled within 1.0 s (killed)"), r
+
+
+class _Parsed(Exception):
+  pass
+
+
+@pytest.mark.parametrize("phase", ["bench", "train", "resume", "eval"])
+def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
+  """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
+  ``timeout``, the timeouts sum to what one 10-minute device command holds
+  beside the wheel install, and every piece's flags are accepted by its
+  program's own parser (a renamed flag fails here, not on the GPU)."""
+  import argparse
+  import shlex
+  import subprocess
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  out = tmp_path / "out"
+  proc = subprocess.run(["bash", os.path.join(root, "benchmarks", "device_call.sh"), phase],
+                        cwd=root, env=dict(os.environ, DRY_RUN="1", OUT=str(out)),
+                        capture_output=True, text=True)
+  assert proc.returncode == 0, proc.stderr
+  pieces = [shlex.split(l[2:]) for l in (out / "status.txt").read_text().splitlines()
+            if l.startswith("+ ")]
+  assert pieces
+  from experiments import physics_transfer
+  from mjx_loco import train
+  mains = {"benchmarks/gpu_suite.py": gpu_suite.main, "mjx_loco.train": train.main,
+           "experiments/physics_transfer.py": physics_transfer.main}
+  original = argparse.ArgumentParser.parse_args
+
+  def parse_then_stop(self, args=None, namespace=None):
+    raise _Parsed(original(self, args, namespace))
+  monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse_then_stop)
+  total = 0
+  for cmd in pieces:
+    assert cmd[0] == "timeout" and cmd[2] == "python", cmd
+    total += int(cmd[1])
+    program, argv = (cmd[4], cmd[5:]) if cmd[3] == "-m" else (cmd[3], cmd[4:])
+    with pytest.raises(_Parsed) as parsed:
+      mains[program](argv)
+    if program == "mjx_loco.train":
+      # the task pool's reset runs before the --minutes budget starts: 84 s
+      # for the GPU preset on an H100 (experiments/results/gpu_fast_2026-12-14)
+      assert parsed.value.args[0].minutes * 60 + 90 <= int(cmd[1])
+  assert total <= 590, (phase, total)
+  usage = subprocess.run(["bash", os.path.join(root, "benchmarks", "device_call.sh"), "nope"],
+                         cwd=root, capture_output=True, text=True)
+  assert usage.returncode == 2 and "usage" in usage.stderr
