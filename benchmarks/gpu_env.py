@@ -214,6 +214,14 @@ def _read_and_close(f) -> str:
   return text
 
 
+def _child_command(quick: bool, steps: int, episode_length: int, variants) -> list:
+  """This script with the settings that make its programs (a precompiling
+  process and a timing one must build the same programs to meet in the
+  cache); the caller adds ``--sizes`` and its own mode."""
+  return [sys.executable, os.path.abspath(__file__), "--steps", str(steps), "--episode-length",
+          str(episode_length), "--variants", ",".join(variants)] + (["--quick"] if quick else [])
+
+
 def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 100,
                      variants=VARIANTS, timeout_s: float = 900.0) -> dict:
   """Run ``precompile`` for every size at once, one subprocess each (the
@@ -226,9 +234,7 @@ def precompile_sizes(quick: bool, sizes=None, steps=None, episode_length: int = 
     raise ValueError(f"precompiling needs the persistent cache: set {jax_cache.ENV_VAR}=DIR")
   sizes, steps = _sizes_steps(quick, sizes, steps)
   t0 = time.perf_counter()
-  cmd = [sys.executable, os.path.abspath(__file__), "--compile-only", "--episode-length",
-         str(episode_length), "--variants", ",".join(variants), "--steps", str(steps)] + (
-         ["--quick"] if quick else [])
+  cmd = _child_command(quick, steps, episode_length, variants) + ["--compile-only"]
   # Output goes to files, not pipes: read one process at a time, the others'
   # full pipes (XLA's logs on stderr) would stall their compiles until read.
   procs = []
@@ -259,16 +265,20 @@ def _measure_in_subprocess(quick: bool, n: int, steps: int, episode_length: int,
   return its row. A process traces a size's programs the way the
   ``--compile-only`` process that precompiled them did only when that size is
   the first it traces: a second size traced in the same process lowers to
-  other text and misses the persistent cache (CPU, 6b7b6ef, sizes 2 and 4
-  precompiled in 32 s each: in one process size 2's plain step then took
-  5.1 s to load and run, size 4's 24.7 s, a recompile)."""
+  other text and misses the persistent cache. On CPU (2026-12-18), with
+  sizes 2 and 4 precompiled in two processes
+  (``MJX_LOCO_JAX_CACHE=D python benchmarks/gpu_env.py --quick --compile-only
+  --variants plain --sizes N``, 4 cache entries), timing both with
+  ``--quick --sizes 2,4 --variants plain --repeats 1``: in one process size
+  2's plain step took 5.7 s to load and run, size 4's 22.5 s, and the cache
+  gained an entry (a recompile); with ``--isolate`` 5.4 s and 5.2 s, no new
+  entry."""
   import subprocess
   import tempfile
   with tempfile.TemporaryDirectory() as tmp:
     path = os.path.join(tmp, "row.json")
-    cmd = [sys.executable, os.path.abspath(__file__), "--sizes", str(n), "--steps", str(steps),
-           "--episode-length", str(episode_length), "--repeats", str(repeats),
-           "--variants", ",".join(variants), "--json", path] + (["--quick"] if quick else [])
+    cmd = _child_command(quick, steps, episode_length, variants) + [
+        "--sizes", str(n), "--repeats", str(repeats), "--json", path]
     proc = subprocess.run(cmd)
     if proc.returncode != 0 or not os.path.exists(path):
       raise RuntimeError(f"the process timing {n} envs exited with status {proc.returncode}")
@@ -327,6 +337,10 @@ def main(argv=None):
                       "alone, pool_only adds the task pool's upkeep, resets the fresh-task "
                       "auto-reset too (each variant compiles on its own)")
   p.add_argument("--json", default=None, help="write the report here (after every size)")
+  p.add_argument("--isolate", action="store_true",
+                 help="time each size in its own process (after --compile-only runs, so "
+                      "that every size loads from the cache: one process tracing a second "
+                      "size misses it)")
   p.add_argument("--compile-only", action="store_true",
                  help="compile each size's programs into the persistent cache "
                       "(MJX_LOCO_JAX_CACHE=DIR) and print their compile times; time nothing")
@@ -343,7 +357,7 @@ def main(argv=None):
     return rows
   report = {}
   run(report, args.quick, sizes, args.steps, args.episode_length, args.repeats,
-      variants, save=lambda: bench_util.write_report(report, args.json))
+      variants, save=lambda: bench_util.write_report(report, args.json), isolate=args.isolate)
   bench_util.write_report(report, args.json)
   return report
 

@@ -150,8 +150,7 @@ def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
   entries = sorted(os.listdir(cache))
   assert entries  # the reset and the scan compile for over a second each on CPU
   report = {}
-  gpu_env.run(report, True, sizes=[2, 3], steps=None, repeats=1, variants=("plain",),
-              isolate=True)
+  gpu_env.run(report, True, sizes=[2, 3], repeats=1, variants=("plain",), isolate=True)
   assert report["isolated_sizes"] is True
   assert [r["num_envs"] for r in report["rows"]] == [2, 3], report
   for row in report["rows"]:
@@ -160,13 +159,17 @@ def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
 
 
 def test_isolated_size_that_fails_is_recorded(monkeypatch):
-  """A size whose process fails is an error row, and the sweep goes on."""
+  """``--isolate`` reaches ``run``; a size whose process fails is an error
+  row, and the sweep goes on."""
   import gpu_env
-  monkeypatch.setattr(gpu_env, "_measure_in_subprocess",
-                      lambda quick, n, *a: (_ for _ in ()).throw(RuntimeError(f"exit {n}"))
-                      if n == 2 else dict(num_envs=n, plain={}))
-  report = {}
-  gpu_env.run(report, True, sizes=[2, 5], variants=("plain",), isolate=True)
+
+  def fake_child(quick, n, *args):
+    if n == 2:
+      raise RuntimeError(f"exit {n}")
+    return dict(num_envs=n, plain={})
+  monkeypatch.setattr(gpu_env, "_measure_in_subprocess", fake_child)
+  report = gpu_env.main(["--quick", "--sizes", "2,5", "--variants", "plain", "--isolate"])
+  assert report["isolated_sizes"] is True
   assert report["rows"][0] == dict(num_envs=2, error="RuntimeError: exit 2")
   assert report["rows"][1]["num_envs"] == 5
 
