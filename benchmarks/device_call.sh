@@ -42,7 +42,7 @@ mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then
   # Issue 5: the scan's share of the paper physics step, both in one process.
-  run timeout 120 python benchmarks/gpu_suite.py --sections physics,lidar --physics paper \
+  run timeout 135 python benchmarks/gpu_suite.py --sections physics,lidar --physics paper \
     --sizes 4096 --lidar-light --out "$OUT/suite_share.json" > "$OUT/suite_share.log" 2>&1
   # Issue 6: the env-step sweep (every size compiled at once, each timed in
   # its own process from the cache), then Playground's Go1 rough env.

@@ -137,18 +137,26 @@ def naive_march(grid: GridConfig, heights: jax.Array, origins: jax.Array, direct
 # lets rays that run along the rows read contiguous memory in the window;
 # the share is ``first_share`` (None: round 1 runs the window for every ray,
 # as before 2026-12-14's compaction).
+# The last field is the candidate search's span per round (``search_blocks``,
+# None: the whole reach, as before 2026-12-18).
 _S32 = ((0.06, 2), (0.01, None))
 _S16 = ((0.14, 1), (0.04, 1), (0.01, None))
+_S16_SHORT = ((0.23, 1), (0.065, 1), (0.02, None))   # 8-block spans leave ~20% after round 1
 TUNING = (
-    (3, 32, _S32, False, None),
-    (3, 32, _S32, False, 0.7),
-    (3, 32, _S32, True, 0.7),
-    (3, 32, _S32, False, 0.6),
-    (3, 16, _S16, False, 0.7),
-    (3, 16, _S16, True, 0.7),
-    (2, 16, ((0.07, 1), (0.015, None)), False, 0.7),
-    (2, 16, ((0.07, 1), (0.015, None)), True, 0.7),
+    (3, 32, _S32, False, None, None),
+    (3, 32, _S32, False, 0.7, None),
+    (3, 32, _S32, True, 0.7, None),
+    (3, 16, _S16, False, 0.7, None),
+    (3, 16, _S16, True, 0.7, None),
+    (3, 16, _S16, False, 0.7, 24),
+    (3, 16, _S16, False, 0.7, 16),
+    (3, 16, _S16, True, 0.7, 16),
+    (3, 16, _S16_SHORT, False, 0.7, 8),
+    (2, 16, ((0.07, 1), (0.015, None)), False, 0.7, None),
+    (2, 16, ((0.07, 1), (0.015, None)), False, 0.7, 32),
 )
+# Spans whose round counts ``continued_fractions`` reports (deterministic).
+SEARCH_SPANS = (None, 24, 20, 16, 12, 8)
 
 
 def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
@@ -187,6 +195,22 @@ def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
   return dict(num_envs=num_envs, overall=float(want.mean()),
               per_family={n: float(want[f::4].mean()) for f, n in enumerate(names)},
               per_env_max=float(want.mean(axis=1).max()), first_share=lidar.BATCH_FIRST_SHARE)
+
+
+def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SPANS) -> list:
+  """Per candidate-search span, the share of the default pattern's rays
+  still unresolved after 1, 2 and 3 rounds (what the buffers of
+  ``lidar.BATCH_SCHEDULE`` must hold) and the most rounds any ray took.
+  Deterministic (no timing): the same on any backend."""
+  cfg = lidar.DEFAULT
+  rows = []
+  for span in spans:
+    rounds = np.asarray(jax.jit(lambda h, o, d, sb=span: lidar.raycast_heightfield_batch_stats(
+        h, grid, o, d, cfg.max_range, search_blocks=sb)[1])(hfield, origins, dirs))
+    rows.append(dict(search_blocks=span, after_round_1=float((rounds > 1).mean()),
+                     after_round_2=float((rounds > 2).mean()),
+                     after_round_3=float((rounds > 3).mean()), rounds_max=int(rounds.max())))
+  return rows
 
 
 def run(report: dict, quick: bool, light: bool = False) -> None:
@@ -282,6 +306,23 @@ def run(report: dict, quick: bool, light: bool = False) -> None:
 
   _, t_s, _ = _time(refresh_steps, hfield, pyramids, origins, dirs, key, first, repeats=repeats)
   report["scan_per_policy_step_default_refresh_s"] = t_s / cfg.refresh_interval
+
+  # The same full scan with the candidate search over the whole reach in one
+  # round (``search_blocks=None``, the cast before 2026-12-18): the default
+  # span's gain, measured in this process. Same hits, distances to rounding.
+  def full_scan_whole_reach(data, pyr, o, d, k):
+    dist = lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr,
+                                                 search_blocks=None)[0]
+    keys = jax.random.split(k, num_envs)
+    return jax.vmap(lambda x, kk: lidar.normalize_ranges(cfg, x, kk))(dist, keys)
+
+  _, t_s, whole = _time(full_scan_whole_reach, hfield, pyramids, origins, dirs, key,
+                        repeats=repeats)
+  report["scan_per_policy_step_every_step_whole_reach_s"] = t_s
+  whole, first = np.asarray(whole), np.asarray(first)
+  report["whole_reach_hitmiss_agree"] = float(((whole < 1.0) == (first < 1.0)).mean())
+  report["whole_reach_max_abs_diff"] = float(np.abs(whole - first).max())
+  report["search_blocks"] = lidar.BATCH_SEARCH_BLOCKS
   if light:
     return
 
@@ -292,20 +333,22 @@ def run(report: dict, quick: bool, light: bool = False) -> None:
   ref = np.asarray(jax.jit(lambda data, pyr, o, d: lidar.raycast_heightfield_batch(
       data, grid, o, d, cfg.max_range, pyr))(hfield, pyramids, origins, dirs))
   hfield_t = jax.jit(lambda h: lidar.transpose_terrains(grid, h))(hfield)
-  for block_level, window, schedule, column_major, share in (TUNING[:3] if quick else TUNING):
+  for block_level, window, schedule, column_major, share, span in (
+      TUNING[:3] if quick else TUNING):
     pyr = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h, block_level)))(hfield)
 
-    def cast(data, data_t, p, o, d, bl=block_level, w=window, sc=schedule, fs=share):
+    def cast(data, data_t, p, o, d, bl=block_level, w=window, sc=schedule, fs=share, sb=span):
       return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, p,
                                                    block_level=bl, window=w, schedule=sc,
-                                                   terrains_t=data_t, first_share=fs)
+                                                   terrains_t=data_t, first_share=fs,
+                                                   search_blocks=sb)
     c_s, t_s, (dist, rounds) = _time(cast, hfield, hfield_t if column_major else None, pyr,
                                      origins, dirs, repeats=repeats)
     dist, rounds = np.asarray(dist), np.asarray(rounds)
     agree = np.isfinite(dist) == np.isfinite(ref)
     both = np.isfinite(dist) & np.isfinite(ref)
     rows.append(dict(block_level=block_level, window=window, schedule=str(schedule),
-                     column_major_copy=column_major, first_share=share,
+                     column_major_copy=column_major, first_share=share, search_blocks=span,
                      scan_s=t_s, compile_s=c_s, rays_per_s=num_envs * cfg.num_rays / t_s,
                      continued_fraction=float((rounds > 1).mean()),
                      rounds_max=int(rounds.max()), hitmiss_agree_with_default=float(agree.mean()),
@@ -323,12 +366,21 @@ def main():
   parser.add_argument("--window-fractions", type=int, default=0, metavar="ENVS",
                       help="only report round 1's window share for ENVS envs on the default "
                            "grid (no timing; runs on CPU)")
+  parser.add_argument("--continued-fractions", type=int, default=0, metavar="ENVS",
+                      help="only report, per candidate-search span (SEARCH_SPANS), the share "
+                           "of rays left after 1-3 rounds for ENVS envs on the default grid "
+                           "(no timing; runs on CPU)")
   args = parser.parse_args()
   report: dict = {}
   if args.window_fractions:
     grid = GridConfig()
     _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)
     report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
+  elif args.continued_fractions:
+    grid = GridConfig()
+    _, hfield, origins, dirs = benchmark_scene(grid, args.continued_fractions)
+    report.update(num_envs=args.continued_fractions,
+                  continued_fractions=continued_fractions(grid, hfield, origins, dirs))
   else:
     run(report, args.quick, light=args.light)
   text = json.dumps(report, indent=1, sort_keys=True)

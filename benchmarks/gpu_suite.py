@@ -149,9 +149,13 @@ def lidar_share(report):
   if not rows or any(k not in scan for k in keys):
     return None
   step_s = n / rows[0]["env_steps_per_s"]
-  return dict(num_envs=n, physics_policy_step_s=step_s,
-              every_step=scan[keys[0]] / step_s, default_refresh=scan[keys[1]] / step_s,
-              target_every_step=0.25)
+  share = dict(num_envs=n, physics_policy_step_s=step_s,
+               every_step=scan[keys[0]] / step_s, default_refresh=scan[keys[1]] / step_s,
+               target_every_step=0.25)
+  whole = scan.get("scan_per_policy_step_every_step_whole_reach_s")
+  if whole is not None:   # the same scan, candidate search over the whole reach at once
+    share["every_step_whole_reach"] = whole / step_s
+  return share
 
 
 def run_optional(report, quick, module, key, **kwargs):

@@ -6,6 +6,8 @@ Each round casts every ray of a batch of environments, each on its own
 terrain of the default 301 x 301 grid (the GPU benchmark's terrain mix),
 from random standing poses: the exact batched cast with its pyramids kept
 (as the environment does), the same with the pyramids built inside, the
+same with the candidate search over the whole reach in one round
+(``search_blocks=None``, against the default ``BATCH_SEARCH_BLOCKS``), the
 full-resolution 16 x 1800 scan of one environment, and the naive
 200-sample march for comparison. ``extra_info`` holds rays/s. Compilation
 happens before the timed rounds.
@@ -38,12 +40,16 @@ def _rays_per_second(benchmark, fn, args, rays):
     benchmark.extra_info["rays_per_s"] = rays / benchmark.stats.stats.median
 
 
-@pytest.mark.parametrize("variant", ["pyramids_kept", "pyramids_built"])
+@pytest.mark.parametrize("variant", ["pyramids_kept", "pyramids_built", "whole_reach_search"])
 def test_bench_lidar_batch_cast(benchmark, scene, variant):
   cfg = lidar.DEFAULT
   origins, dirs = sensor_poses(cfg, GRID, scene["heights"], jax.random.PRNGKey(1))
   if variant == "pyramids_kept":
     fn = jax.jit(lambda t, p, o, d: lidar.raycast_heightfield_batch(t, GRID, o, d, cfg.max_range, p))
+    args = (scene["hfield"], scene["pyramids"], origins, dirs)
+  elif variant == "whole_reach_search":   # the candidate search before BATCH_SEARCH_BLOCKS
+    fn = jax.jit(lambda t, p, o, d: lidar.raycast_heightfield_batch_stats(
+        t, GRID, o, d, cfg.max_range, p, search_blocks=None)[0])
     args = (scene["hfield"], scene["pyramids"], origins, dirs)
   else:
     fn = jax.jit(lambda t, o, d: lidar.raycast_heightfield_batch(t, GRID, o, d, cfg.max_range))

@@ -76,15 +76,18 @@ fixed-size, fully fused reductions that keep no state in memory:
 1. candidate search: the 8 x 8-cell blocks (``BLOCK_LEVEL``) along the
    track, two per block column, are tested against the block maxima
    (``build_pyramid``, 38 x 38 per terrain, built once per episode); the
-   first block whose maximum the ray dips to is the candidate;
+   first block whose maximum the ray dips to is the candidate. The batched
+   cast searches 16 block columns a round (``BATCH_SEARCH_BLOCKS``, 5.1 m
+   of track); a ray without a candidate there resumes at the span's end;
 2. exact window: the next cell columns from the candidate (32 in the
    per-env cast, ``WINDOW_COLUMNS``; 16 in the batched one,
    ``BATCH_WINDOW_COLUMNS``) are tested cell by cell (two cells per column),
    and the first crossing is the hit.
 
 One round resolves ~96% of the rays with 32 columns, ~89% with 16 (hit, or
-nothing before range, grid edge or the terrain's highest point). The rest,
-whose window ended without a hit, are compacted into small buffers
+nothing before range, grid edge or the terrain's highest point; ~87% with
+the 16-block search span). The rest, whose window ended without a hit (or
+whose span ended without a candidate), are compacted into small buffers
 (``BATCH_SCHEDULE``: 14% of the batch for one round, 4% for one, then 1%
 until done) so the finishing loop runs over few rays; rays that overflow a
 buffer carry on in the next one and finally in the full batch, so the
@@ -334,6 +337,17 @@ PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 # candidates than fit takes the uncompacted window (a runtime branch, never
 # a wrong answer). None: every ray runs the window.
 BATCH_FIRST_SHARE = 0.7
+# Block columns one round's candidate search spans in the batched cast
+# (None: the whole reach, 34 block columns for 10 m on the default grid).
+# Every ray pays for the whole span in round 1, but half the default
+# pattern's rays find their candidate within 1.2 block columns and 99%
+# within 14 (4096 benchmark terrains); a ray with no candidate in its span
+# resumes at the span's end in the compacted later rounds. 16 leaves 12.9%
+# of the rays after round 1 (11.2% with the whole reach), inside the first
+# buffer's 14%; 12 or fewer overflow it (``python benchmarks/gpu_lidar.py
+# --continued-fractions 4096``). On CPU the cast is ~20% faster than with
+# the whole reach (``benchmarks/test_bench_lidar.py``, RESULTS.md).
+BATCH_SEARCH_BLOCKS = 16
 
 
 def _block_shape(grid: GridConfig, block_level: int) -> tuple[int, int]:
@@ -595,12 +609,18 @@ def _first_index(lowest, rate):
 
 
 def _first_candidate(grid: GridConfig, block_level: int, num_block_columns: int,
-                     block_max: jax.Array, ray: _Ray, t_from) -> jax.Array:
-  """Entry parameter of the first block after ``t_from`` that the ray could hit.
+                     block_max: jax.Array, ray: _Ray, t_from):
+  """The first block after ``t_from`` that the ray could hit, within a span.
 
   A block is a candidate when the ray's lowest point over its stretch in the
   block is not above the block's maximum. Blocks are enumerated by major
-  block column, two block rows each, as one fixed-size reduction.
+  block column, two block rows each, as one fixed-size reduction over
+  ``num_block_columns`` block columns from the one holding ``t_from``.
+
+  Returns (entry parameter of the candidate or inf, parameter where the
+  span's last block column ends, whether the span covers the rest of the
+  ray's stretch). Without a candidate in a span that does not cover the
+  rest, the search resumes at the span's end in a later round.
   """
   size = 2 ** block_level
   nbr, nbc = _block_shape(grid, block_level)
@@ -632,7 +652,11 @@ def _first_candidate(grid: GridConfig, block_level: int, num_block_columns: int,
     br = jnp.where(ray.major_u, kb, ka)
     top = block_max[ray.b_base + jnp.clip(br * nbc + bc, 0, nbr * nbc - 1)]
     best = jnp.minimum(best, jnp.where(ok & (z_low <= top + _SKIP_MARGIN), s0, jnp.inf))
-  return jnp.min(best)
+  # A vertical ray (no ground motion) stays in its first block column.
+  still = da == 0
+  span_end = jnp.where(still, jnp.inf, leave[-1])
+  at_edge = jnp.where(step > 0, ka[-1] >= blocks_a - 1, ka[-1] <= 0)
+  return jnp.min(best), span_end, still | at_edge | (span_end >= ray.t_stop)
 
 
 def _window(grid: GridConfig, hf: _Heights, num_columns: int, ray: _Ray, t_from):
@@ -694,16 +718,19 @@ def _window(grid: GridConfig, hf: _Heights, num_columns: int, ray: _Ray, t_from)
 
 def _round(grid, hf, block_max, block_level, num_block_columns, window, ray: _Ray, t_from):
   """Candidate search then one exact window: (hit or inf, resume at, done)."""
-  t_cand = _first_candidate(grid, block_level, num_block_columns, block_max, ray, t_from)
-  return _window_from(grid, hf, window, ray, t_from, t_cand)
+  search = _first_candidate(grid, block_level, num_block_columns, block_max, ray, t_from)
+  return _window_from(grid, hf, window, ray, t_from, search)
 
 
-def _window_from(grid, hf, window, ray: _Ray, t_from, t_cand):
-  """The exact window from a candidate (none: done, no hit)."""
+def _window_from(grid, hf, window, ray: _Ray, t_from, search):
+  """The exact window from a candidate; without one no hit, and the ray
+  resumes at the search span's end unless the span covered the rest."""
+  t_cand, span_end, span_done = search
   none = ~(t_cand <= ray.t_stop)
   t_hit, t_end, finished = _window(grid, hf, window, ray, jnp.where(none, t_from, t_cand))
   t_hit = jnp.where(none, jnp.inf, t_hit)
-  return t_hit, t_end, none | finished | jnp.isfinite(t_hit)
+  return (t_hit, jnp.where(none, span_end, t_end),
+          jnp.where(none, span_done, finished | jnp.isfinite(t_hit)))
 
 
 def _first_round(grid, hf, block_max, block_level, num_block_columns, window, rays: _Ray,
@@ -721,7 +748,8 @@ def _first_round(grid, hf, block_max, block_level, num_block_columns, window, ra
                                           window, ray, t))(rays, rays.t_start)
   window_from = jax.vmap(lambda ray, t, c: _window_from(grid, hf, window, ray, t, c))
   num_rays = rays.t_start.shape[0]
-  t_cand, want = _round1_candidates(grid, block_max, block_level, num_block_columns, rays)
+  search, want = _round1_candidates(grid, block_max, block_level, num_block_columns, rays)
+  _, span_end, span_done = search
   count = jnp.sum(want)
   capacity = max(1, min(num_rays, int(math.ceil(first_share * num_rays))))
 
@@ -729,25 +757,26 @@ def _first_round(grid, hf, block_max, block_level, num_block_columns, window, ra
     (index,) = jnp.nonzero(want, size=capacity, fill_value=0)
     used = jnp.arange(capacity) < count
     sub = jax.tree_util.tree_map(lambda x: x[index], rays)
-    h, t_e, fin = window_from(sub, sub.t_start, t_cand[index])
+    h, t_e, fin = window_from(sub, sub.t_start, jax.tree_util.tree_map(lambda x: x[index], search))
     target = jnp.where(used, index, num_rays)   # out of range: dropped
+    # The others have no candidate in the span: no hit, resume at its end.
     t_hit = jnp.full(num_rays, jnp.inf, jnp.float32).at[target].set(h, mode="drop")
-    t_next = rays.t_start.at[target].set(t_e, mode="drop")
-    done = jnp.ones(num_rays, bool).at[target].set(fin, mode="drop")
+    t_next = span_end.at[target].set(t_e, mode="drop")
+    done = span_done.at[target].set(fin, mode="drop")
     return t_hit, t_next, done
 
   def everyone(_):
-    return window_from(rays, rays.t_start, t_cand)
+    return window_from(rays, rays.t_start, search)
 
   return jax.lax.cond(count <= capacity, compacted, everyone, None)
 
 
 def _round1_candidates(grid, block_max, block_level, num_block_columns, rays: _Ray):
-  """Round 1's candidate search over a batch: (first candidate parameter,
-  whether the ray needs the exact window: live and with a candidate)."""
-  t_cand = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
+  """Round 1's candidate search over a batch: (``_first_candidate``'s
+  triple, whether the ray needs the exact window: live and with a candidate)."""
+  search = jax.vmap(lambda ray: _first_candidate(grid, block_level, num_block_columns, block_max,
                                                  ray, ray.t_start))(rays)
-  return t_cand, (rays.t_start <= rays.t_stop) & (t_cand <= rays.t_stop)
+  return search, (rays.t_start <= rays.t_stop) & (search[0] <= rays.t_stop)
 
 
 def _num_block_columns(grid: GridConfig, max_range: float, block_level: int) -> int:
@@ -757,19 +786,30 @@ def _num_block_columns(grid: GridConfig, max_range: float, block_level: int) -> 
   return -(-reach // (2 ** block_level)) + 2
 
 
+def _search_span(grid: GridConfig, max_range: float, block_level: int,
+                 search_blocks: Optional[int]) -> int:
+  """Block columns one round's candidate search spans: ``search_blocks``,
+  at most the whole reach (None: the whole reach, one search per ray)."""
+  full = _num_block_columns(grid, max_range, block_level)
+  return full if search_blocks is None else min(int(search_blocks), full)
+
+
 def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
-               max_range: float, block_level: int, window: int, schedule, first_share=None):
+               max_range: float, block_level: int, window: int, schedule, first_share=None,
+               search_blocks=None):
   """Every ray of a flat batch (from any terrains): (distances, rounds per ray).
 
   Round 1 runs over the whole batch. The rays it leaves unresolved (a
-  window without a hit before the end of their stretch) are compacted into
+  window without a hit before the end of their stretch, or a candidate
+  search span of ``search_blocks`` block columns without a candidate that
+  ends before the stretch does) are compacted into
   ever smaller buffers, ``schedule`` = ((share of the batch, rounds), ...,
   (share, None)), the last one looping until done; rays that do not fit a
   buffer carry on in the next, and a final loop over the whole batch takes
   any left (it runs zero times unless a buffer overflowed).
   """
   num_rays = rays.t_start.shape[0]
-  num_block_columns = _num_block_columns(grid, max_range, block_level)
+  num_block_columns = _search_span(grid, max_range, block_level, search_blocks)
   one_round = jax.vmap(lambda ray, t: _round(grid, hf, block_max, block_level, num_block_columns,
                                              window, ray, t))
   live = rays.t_start <= rays.t_stop
@@ -891,27 +931,33 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                                     window: int = BATCH_WINDOW_COLUMNS,
                                     schedule=BATCH_SCHEDULE,
                                     terrains_t: Optional[jax.Array] = None,
-                                    first_share: Optional[float] = BATCH_FIRST_SHARE):
+                                    first_share: Optional[float] = BATCH_FIRST_SHARE,
+                                    search_blocks: Optional[int] = BATCH_SEARCH_BLOCKS):
   """``raycast_heightfield_batch`` plus the number of search rounds per ray.
 
   ``terrains_t``: optional ``transpose_terrains(grid, terrains)`` (same
   results, bitwise; the window reads rows-major rays from it).
   ``first_share``: buffer of round 1's compacted window (``BATCH_FIRST_SHARE``),
   None for an uncompacted round 1 (same results).
+  ``search_blocks``: block columns one round's candidate search spans
+  (``BATCH_SEARCH_BLOCKS``), None for the whole reach (same results).
   """
   _check_float("max_range", max_range, 0.0, 1e4, lo_open=True)
   _check_int("window", window, 2, 4096)
   _check_schedule(schedule)
   if first_share is not None:
     _check_float("first_share", first_share, 0.0, 1.0, lo_open=True)
+  if search_blocks is not None:
+    # One block column would let a round end where the next starts again.
+    _check_int("search_blocks", search_blocks, 2, 4096)
   num_envs = np.shape(terrains)[0]
   if num_envs > max_envs_per_cast(grid):
     return _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level,
-                         window, schedule, terrains_t, first_share)
+                         window, schedule, terrains_t, first_share, search_blocks)
   hf, pyramids, rays, batch, norm = _batch_rays(terrains, grid, origins, directions, max_range,
                                                 pyramids, block_level, terrains_t)
   dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
-                            block_level, window, schedule, first_share)
+                            block_level, window, schedule, first_share, search_blocks)
   return dist.reshape(batch) / norm, rounds.reshape(batch)
 
 
@@ -939,7 +985,7 @@ def group_layout(num_envs: int, limit: int) -> tuple[int, int]:
 
 
 def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level, window,
-                  schedule, terrains_t, first_share):
+                  schedule, terrains_t, first_share, search_blocks):
   """The batched cast over equal groups of environments, one after the other
   (``lax.map``), each small enough for int32 indices: the same distances."""
   terrains = jnp.asarray(terrains, jnp.float32)
@@ -960,7 +1006,8 @@ def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, bloc
     p = jax.tree_util.tree_map(lambda x: jax.lax.dynamic_slice_in_dim(x, start, size), whole)
     return raycast_heightfield_batch_stats(p["terrains"], grid, p["origins"], p["directions"],
                                            max_range, p["pyramids"], block_level, window,
-                                           schedule, p["terrains_t"], first_share)
+                                           schedule, p["terrains_t"], first_share,
+                                           search_blocks)
 
   dist, rounds = jax.lax.map(one, jnp.asarray(starts))
   # Env i is read from its own group (i // size), the overlap's second copy unused.
@@ -1007,7 +1054,8 @@ def _batch_rays(terrains, grid, origins, directions, max_range, pyramids, block_
 def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
                       directions: jax.Array, max_range: float = 10.0,
                       pyramids: Optional[HeightPyramid] = None,
-                      block_level: int = BLOCK_LEVEL) -> jax.Array:
+                      block_level: int = BLOCK_LEVEL,
+                      search_blocks: Optional[int] = BATCH_SEARCH_BLOCKS) -> jax.Array:
   """Which rays round 1's exact window runs for: ``(E, ...)`` bool.
 
   A ray is in when the candidate search finds a block it could hit; the
@@ -1017,8 +1065,8 @@ def first_window_rays(terrains: jax.Array, grid: GridConfig, origins: jax.Array,
   """
   _, pyramids, rays, batch, _ = _batch_rays(terrains, grid, origins, directions, max_range,
                                             pyramids, block_level)
-  _, want = _round1_candidates(grid, pyramids.block_max.reshape(-1), block_level,
-                               _num_block_columns(grid, float(max_range), block_level), rays)
+  span = _search_span(grid, float(max_range), block_level, search_blocks)
+  _, want = _round1_candidates(grid, pyramids.block_max.reshape(-1), block_level, span, rays)
   return want.reshape(batch)
 
 

@@ -90,8 +90,12 @@ def test_gpu_lidar_light_measures_only_the_share():
   gpu_lidar.run(report, True, light=True)
   assert report["light"] is True
   for k in ("scan_16x32_s", "scan_per_policy_step_every_step_s",
-            "scan_per_policy_step_default_refresh_s"):
+            "scan_per_policy_step_default_refresh_s",
+            "scan_per_policy_step_every_step_whole_reach_s"):
     assert report[k] > 0
+  # The whole-reach search sees the same scene: same hits, distances to rounding.
+  assert report["whole_reach_hitmiss_agree"] == 1.0
+  assert report["whole_reach_max_abs_diff"] < 1e-5
   for k in ("tuning", "round1_window_fraction", "scan_16x32_vmapped_per_env_s"):
     assert k not in report
 
@@ -118,6 +122,10 @@ def test_lidar_share_uses_the_paper_row_at_the_scans_env_count():
   assert share["physics_policy_step_s"] == pytest.approx(0.01)
   assert share["every_step"] == pytest.approx(0.2)
   assert share["default_refresh"] == pytest.approx(0.02)
+  assert "every_step_whole_reach" not in share
+  scan["scan_per_policy_step_every_step_whole_reach_s"] = 0.003
+  share = gpu_suite.lidar_share(dict(lidar=scan, physics=physics))
+  assert share["every_step_whole_reach"] == pytest.approx(0.3)
   assert gpu_suite.lidar_share(dict(lidar=scan, physics=physics[:2])) is None
   assert gpu_suite.lidar_share(dict(physics=physics)) is None
   assert gpu_suite.lidar_share(dict(lidar=dict(num_envs=4, error="x"), physics=physics)) is None

@@ -417,6 +417,29 @@ def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
                                           FAR, first_share=0.0)
 
 
+def test_short_search_spans_give_the_same_answers(agreement_data, batch_cast):
+  """A candidate search of 2 or 3 block columns a round (rays without a
+  candidate resume at the span's end, often many rounds) gives the default's
+  hits and distances; the whole reach (None) too. One block column, which
+  could end a round where the next begins, is refused."""
+  sub = slice(0, 1024)
+  o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
+  ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
+  for span in (2, 3, None):
+    fn = jax.jit(lambda t, oo, dd, sb=span: lidar.raycast_heightfield_batch_stats(
+        t, SMALL, oo, dd, FAR, search_blocks=sb))
+    dist, rounds = (np.asarray(x) for x in fn(agreement_data["hfield"], o, d))
+    assert not compare(dist, ref_d, tol=1e-5).any(), span
+    if span is not None:   # the short spans really resumed: more rounds for some rays
+      assert (rounds >= ref_r).all() and (rounds > ref_r).mean() > 0.05, span
+  # The whole reach takes one search per round: no more rounds than the default.
+  assert (rounds <= ref_r).all()
+  for bad in (1, 0):
+    with pytest.raises(ValueError, match=f"search_blocks={bad} is invalid"):
+      lidar.raycast_heightfield_batch_stats(agreement_data["hfield"], SMALL, o[:, :4], d[:, :4],
+                                            FAR, search_blocks=bad)
+
+
 def test_first_window_rays_cover_every_hit(agreement_data, batch_cast):
   """The rays round 1 skips (no candidate block) are all misses, and there
   are some: the mask is what the compacted buffer has to hold."""
