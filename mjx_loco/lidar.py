@@ -345,8 +345,9 @@ BATCH_FIRST_SHARE = 0.7
 # resumes at the span's end in the compacted later rounds. 16 leaves 12.9%
 # of the rays after round 1 (11.2% with the whole reach), inside the first
 # buffer's 14%; 12 or fewer overflow it (``python benchmarks/gpu_lidar.py
-# --continued-fractions 4096``). On CPU the cast is ~20% faster than with
-# the whole reach (``benchmarks/test_bench_lidar.py``, RESULTS.md).
+# --continued-fractions 4096``). On CPU the cast takes 20-33% less time
+# than with the whole reach (two runs of ``benchmarks/test_bench_lidar.py``,
+# RESULTS.md); on a GPU the gain is not measured yet.
 BATCH_SEARCH_BLOCKS = 16
 
 
