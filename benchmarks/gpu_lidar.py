@@ -146,6 +146,7 @@ TUNING = (
     (3, 32, _S32, False, None, None),
     (3, 32, _S32, False, 0.7, None),
     (3, 32, _S32, True, 0.7, None),
+    (3, 32, _S32, False, 0.6, None),
     (3, 16, _S16, False, 0.7, None),
     (3, 16, _S16, True, 0.7, None),
     (3, 16, _S16, False, 0.7, 24),

@@ -339,10 +339,10 @@ PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 BATCH_FIRST_SHARE = 0.7
 # Block columns one round's candidate search spans in the batched cast
 # (None: the whole reach, 34 block columns for 10 m on the default grid).
-# Every ray pays for the whole span in round 1, but half the default
-# pattern's rays find their candidate within 1.2 block columns and 99%
-# within 14 (4096 benchmark terrains); a ray with no candidate in its span
-# resumes at the span's end in the compacted later rounds. 16 leaves 12.9%
+# Every ray pays for the whole span in round 1, though most of the default
+# pattern's rays point down and find their candidate within a few block
+# columns; a ray with no candidate in its span resumes at the span's end in
+# the compacted later rounds. 16 leaves 12.9%
 # of the rays after round 1 (11.2% with the whole reach), inside the first
 # buffer's 14%; 12 or fewer overflow it (``python benchmarks/gpu_lidar.py
 # --continued-fractions 4096``). On CPU the cast takes 20-33% less time
