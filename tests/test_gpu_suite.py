@@ -237,3 +237,27 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   usage = subprocess.run(["bash", os.path.join(root, "benchmarks", "device_call.sh"), "nope"],
                          cwd=root, capture_output=True, text=True)
   assert usage.returncode == 2 and "usage" in usage.stderr
+
+
+def test_continued_fractions_count_the_rays_each_round_leaves():
+  """``gpu_lidar.continued_fractions`` (what sizes ``lidar.BATCH_SCHEDULE``'s
+  buffers) reports, per span, shares that fall round by round, agree with
+  its own ``rounds_max``, and grow when the search span shrinks: a span of
+  2 block columns on a 4 m grid resolves fewer rays in round 1 than the
+  whole reach (a ray whose candidate lies past its span must go on)."""
+  import gpu_lidar
+  from mjx_loco.heightfield import GridConfig
+  grid = GridConfig(size_x=4.0, size_y=4.0)
+  _, hfield, origins, dirs = gpu_lidar.benchmark_scene(grid, 4)
+  rows = gpu_lidar.continued_fractions(grid, hfield, origins, dirs, spans=(None, 2))
+  assert [r["search_blocks"] for r in rows] == [None, 2]
+  for r in rows:
+    shares = [r["after_round_1"], r["after_round_2"], r["after_round_3"]]
+    assert all(0.0 <= s <= 1.0 for s in shares)
+    assert shares == sorted(shares, reverse=True)
+    assert r["rounds_max"] >= 1
+    for k, s in enumerate(shares, start=1):
+      assert (s > 0.0) == (r["rounds_max"] > k)
+  whole, short = rows
+  assert short["after_round_1"] > whole["after_round_1"]
+  assert short["rounds_max"] > whole["rounds_max"]
