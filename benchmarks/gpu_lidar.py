@@ -183,6 +183,23 @@ def benchmark_scene(grid: GridConfig, num_envs: int, cfg: lidar.LidarConfig = li
   return heights, hfield, origins, dirs
 
 
+def env_scene(tcfg, num_envs: int, cfg: lidar.LidarConfig = lidar.DEFAULT):
+  """(heights, hfield data, origins, directions, family names) on the
+  environment's own terrain mix: a task pool of ``tcfg`` (a
+  ``terrain.TerrainConfig``; ``terrain.make_task_pool``, key 0: every family
+  at its weight's share, at the config's difficulty), with the benchmark's
+  sensor poses (key 1). Where ``benchmark_scene`` stands in for the terrain
+  module, this is what the env's scans actually meet."""
+  from mjx_loco import terrain
+  grid = tcfg.grid
+  pool = terrain.make_task_pool(jax.random.PRNGKey(0), tcfg, num_envs, chunk=64)
+  heights = pool.heights
+  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
+  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
+  names = [terrain.FAMILIES[int(f)] for f in np.asarray(pool.family)]
+  return heights, hfield, origins, dirs, names
+
+
 def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
   """Share of the default pattern's rays that round 1's window runs for
   (``lidar.first_window_rays``), overall and per benchmark family: what
@@ -198,10 +215,12 @@ def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
               per_env_max=float(want.mean(axis=1).max()), first_share=lidar.BATCH_FIRST_SHARE)
 
 
-def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SPANS) -> list:
+def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SPANS,
+                        families=None) -> list:
   """Per candidate-search span, the share of the default pattern's rays
   still unresolved after 1, 2 and 3 rounds (what the buffers of
   ``lidar.BATCH_SCHEDULE`` must hold) and the most rounds any ray took.
+  ``families`` (a name per env): also the share after round 1 per family.
   Deterministic (no timing): the same on any backend."""
   cfg = lidar.DEFAULT
   rows = []
@@ -211,6 +230,12 @@ def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SP
     rows.append(dict(search_blocks=span, after_round_1=float((rounds > 1).mean()),
                      after_round_2=float((rounds > 2).mean()),
                      after_round_3=float((rounds > 3).mean()), rounds_max=int(rounds.max())))
+    if families is not None:
+      per_env = (rounds > 1).reshape(len(families), -1).mean(axis=1)
+      names = np.asarray(families)
+      rows[-1]["after_round_1_per_family"] = {
+          n: float(per_env[names == n].mean()) for n in sorted(set(families))}
+      rows[-1]["after_round_1_per_env_max"] = float(per_env.max())
   return rows
 
 
@@ -371,17 +396,30 @@ def main():
                       help="only report, per candidate-search span (SEARCH_SPANS), the share "
                            "of rays left after 1-3 rounds for ENVS envs on the default grid "
                            "(no timing; runs on CPU)")
+  parser.add_argument("--terrains", choices=("benchmark", "env"), default="benchmark",
+                      help="terrains of --continued-fractions: benchmark (this script's four "
+                           "stand-in families, as the timings use) or env (a task pool of the "
+                           "environment's own default mix, difficulty 1; also per family)")
   args = parser.parse_args()
   report: dict = {}
+  if args.terrains != "benchmark" and not args.continued_fractions:
+    parser.error("--terrains applies to --continued-fractions only")
   if args.window_fractions:
     grid = GridConfig()
     _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)
     report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)
   elif args.continued_fractions:
     grid = GridConfig()
-    _, hfield, origins, dirs = benchmark_scene(grid, args.continued_fractions)
-    report.update(num_envs=args.continued_fractions,
-                  continued_fractions=continued_fractions(grid, hfield, origins, dirs))
+    families = None
+    if args.terrains == "env":
+      from mjx_loco.terrain import TerrainConfig
+      _, hfield, origins, dirs, families = env_scene(TerrainConfig(grid=grid),
+                                                     args.continued_fractions)
+    else:
+      _, hfield, origins, dirs = benchmark_scene(grid, args.continued_fractions)
+    report.update(num_envs=args.continued_fractions, terrains=args.terrains,
+                  continued_fractions=continued_fractions(grid, hfield, origins, dirs,
+                                                          families=families))
   else:
     run(report, args.quick, light=args.light)
   text = json.dumps(report, indent=1, sort_keys=True)

@@ -249,9 +249,16 @@ def test_continued_fractions_count_the_rays_each_round_leaves():
   from mjx_loco.heightfield import GridConfig
   grid = GridConfig(size_x=4.0, size_y=4.0)
   _, hfield, origins, dirs = gpu_lidar.benchmark_scene(grid, 4)
-  rows = gpu_lidar.continued_fractions(grid, hfield, origins, dirs, spans=(None, 2))
+  rows = gpu_lidar.continued_fractions(grid, hfield, origins, dirs, spans=(None, 2),
+                                       families=["a", "b", "a", "b"])
   assert [r["search_blocks"] for r in rows] == [None, 2]
   for r in rows:
+    # Two families of two envs each (same ray count): their shares average
+    # to the overall one, and no env exceeds the reported maximum.
+    per_family = r["after_round_1_per_family"]
+    assert sorted(per_family) == ["a", "b"]
+    assert abs((per_family["a"] + per_family["b"]) / 2 - r["after_round_1"]) < 1e-9
+    assert max(per_family.values()) <= r["after_round_1_per_env_max"] <= 1.0
     shares = [r["after_round_1"], r["after_round_2"], r["after_round_3"]]
     assert all(0.0 <= s <= 1.0 for s in shares)
     assert shares == sorted(shares, reverse=True)
