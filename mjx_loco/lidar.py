@@ -345,7 +345,11 @@ BATCH_FIRST_SHARE = 0.7
 # the compacted later rounds. 16 leaves 12.9%
 # of the rays after round 1 (11.2% with the whole reach), inside the first
 # buffer's 14%; 12 or fewer overflow it (``python benchmarks/gpu_lidar.py
-# --continued-fractions 4096``). On CPU the cast takes 20-33% less time
+# --continued-fractions 4096``). On the env's own terrain mix it leaves
+# 3.8%, but 23.6% on forest (a tree's block is a candidate for every ray
+# below its top): a forest-only batch (sequential schedule,
+# single_family) overflows the first buffer, which costs time, not
+# accuracy (``--terrains env``, RESULTS.md). On CPU the cast takes 20-33% less time
 # than with the whole reach (two runs of ``benchmarks/test_bench_lidar.py``,
 # RESULTS.md); on a GPU the gain is not measured yet.
 BATCH_SEARCH_BLOCKS = 16
