@@ -268,3 +268,24 @@ def test_continued_fractions_count_the_rays_each_round_leaves():
   whole, short = rows
   assert short["after_round_1"] > whole["after_round_1"]
   assert short["rounds_max"] > whole["rounds_max"]
+
+
+def test_env_scene_labels_each_env_with_its_pool_family():
+  """``gpu_lidar.env_scene`` (the ``--terrains env`` scenes) names each env
+  by the family its pooled terrain came from: on a flat + forest pool, the
+  flat envs leave no ray for round 2 and the forest envs do (trunks make
+  false candidates), so swapped labels would fail."""
+  import gpu_lidar
+  from mjx_loco import terrain
+  from mjx_loco.heightfield import GridConfig
+  tcfg = terrain.TerrainConfig(grid=GridConfig(size_x=6.0, size_y=6.0),
+                               d0=terrain.Bounds(1.0, 2.5),
+                               weights={"flat": 1.0, "forest": 1.0})
+  heights, hfield, origins, dirs, names = gpu_lidar.env_scene(tcfg, 4)
+  assert names == ["flat", "flat", "forest", "forest"]
+  assert heights.shape == (4,) + tcfg.grid.shape
+  assert float(abs(heights[:2]).max()) == 0.0   # the flat pair really is flat
+  row, = gpu_lidar.continued_fractions(tcfg.grid, hfield, origins, dirs, spans=(16,),
+                                       families=names)
+  assert row["after_round_1_per_family"]["flat"] == 0.0
+  assert row["after_round_1_per_family"]["forest"] > 0.0
