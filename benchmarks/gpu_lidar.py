@@ -177,7 +177,11 @@ def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
 def benchmark_scene(grid: GridConfig, num_envs: int, cfg: lidar.LidarConfig = lidar.DEFAULT):
   """(heights, hfield data, origins, directions) of the benchmark: key 0's
   terrains, key 1's sensor poses."""
-  heights = benchmark_terrains(grid, jax.random.PRNGKey(0), num_envs)
+  return _scene_of(grid, benchmark_terrains(grid, jax.random.PRNGKey(0), num_envs), cfg)
+
+
+def _scene_of(grid: GridConfig, heights: jax.Array, cfg: lidar.LidarConfig):
+  """(heights, hfield data, origins, directions): key 1's sensor poses over ``heights``."""
   hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
   origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
   return heights, hfield, origins, dirs
@@ -191,13 +195,9 @@ def env_scene(tcfg, num_envs: int, cfg: lidar.LidarConfig = lidar.DEFAULT):
   sensor poses (key 1). Where ``benchmark_scene`` stands in for the terrain
   module, this is what the env's scans actually meet."""
   from mjx_loco import terrain
-  grid = tcfg.grid
   pool = terrain.make_task_pool(jax.random.PRNGKey(0), tcfg, num_envs, chunk=64)
-  heights = pool.heights
-  hfield = jax.jit(jax.vmap(lambda h: encode(grid, h)))(heights)
-  origins, dirs = sensor_poses(cfg, grid, heights, jax.random.PRNGKey(1))
   names = [terrain.FAMILIES[int(f)] for f in np.asarray(pool.family)]
-  return heights, hfield, origins, dirs, names
+  return (*_scene_of(tcfg.grid, pool.heights, cfg), names)
 
 
 def window_fractions(grid: GridConfig, hfield, origins, dirs) -> dict:
