@@ -165,13 +165,18 @@ def _time(fn, *args, repeats: int) -> tuple[float, float, object]:
   t0 = time.perf_counter()
   compiled = jax.jit(fn).lower(*args).compile()
   compile_s = time.perf_counter() - t0
+  return (compile_s, *_median_run(compiled, *args, repeats=repeats))
+
+
+def _median_run(compiled, *args, repeats: int) -> tuple[float, object]:
+  """(median run seconds, output) of an already compiled function."""
   out = jax.block_until_ready(compiled(*args))   # warm-up
   runs = []
   for _ in range(repeats):
     t0 = time.perf_counter()
     out = jax.block_until_ready(compiled(*args))
     runs.append(time.perf_counter() - t0)
-  return compile_s, float(np.median(runs)), out
+  return float(np.median(runs)), out
 
 
 def benchmark_scene(grid: GridConfig, num_envs: int, cfg: lidar.LidarConfig = lidar.DEFAULT):
@@ -237,6 +242,62 @@ def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SP
           n: float(per_env[names == n].mean()) for n in sorted(set(families))}
       rows[-1]["after_round_1_per_env_max"] = float(per_env.max())
   return rows
+
+
+def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
+                       schedules=None) -> dict:
+  """The batched cast's time on the env's mixed pool and on single-family
+  batches of the same size (what the sequential schedule's phases and the
+  single_family ablation scan), with what round 1 leaves in each.
+
+  ``tcfg``: a ``terrain.TerrainConfig`` (its weights make the mixed batch;
+  each single-family batch reweights it to that family alone). ``families``:
+  names to time alone (default: every family the mix draws). ``schedules``:
+  name -> ``BATCH_SCHEDULE``-like tuple, each timed on every batch (default:
+  the library's schedule only). One compiled cast per schedule serves every
+  batch (same shapes); compile time is excluded. Ratios are to the mixed
+  batch under the same schedule, so a machine's speed cancels."""
+  import dataclasses
+  from mjx_loco import terrain
+  cfg = lidar.DEFAULT
+  grid = tcfg.grid
+  schedules = dict(schedules or {"default": lidar.BATCH_SCHEDULE})
+  if families is None:
+    families = [n for n, w in zip(terrain.FAMILIES, tcfg.weight_vector) if w > 0]
+  for name in families:
+    if name not in terrain.FAMILIES:
+      raise ValueError(f"families={families!r}: {name!r} is not a terrain family; "
+                       f"accepted: {', '.join(terrain.FAMILIES)}")
+  if num_envs < 1:
+    raise ValueError(f"num_envs={num_envs} is invalid: accepted values are >= 1")
+  batches = {"mixed": tcfg, **{n: dataclasses.replace(tcfg, weights={n: 1.0}) for n in families}}
+  scenes = {name: env_scene(c, num_envs, cfg)[1:4] for name, c in batches.items()}
+  build = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h)))
+  rows = {name: dict(batch=name) for name in batches}
+  for sname, schedule in schedules.items():
+    def cast(data, pyr, o, d, sc=schedule):
+      return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr,
+                                                   schedule=sc)
+    compiled = None
+    for name, (hfield, origins, dirs) in scenes.items():
+      pyr = build(hfield)
+      if compiled is None:
+        t0 = time.perf_counter()
+        compiled = jax.jit(cast).lower(hfield, pyr, origins, dirs).compile()
+        rows[name][f"{sname}_compile_s"] = time.perf_counter() - t0
+      t_s, (dist, rounds) = _median_run(compiled, hfield, pyr, origins, dirs, repeats=repeats)
+      rounds = np.asarray(rounds)
+      rows[name].update({f"{sname}_cast_s": t_s, f"{sname}_rounds_max": int(rounds.max())})
+      rows[name]["after_round_1"] = float((rounds > 1).mean())
+      rows[name]["hit_fraction"] = float(np.isfinite(np.asarray(dist)).mean())
+    for name in batches:
+      rows[name][f"{sname}_ratio_to_mixed"] = (rows[name][f"{sname}_cast_s"]
+                                               / rows["mixed"][f"{sname}_cast_s"])
+  return dict(device=str(jax.devices()[0].device_kind), backend=jax.default_backend(),
+              num_envs=num_envs, grid=list(grid.shape), repeats=repeats,
+              pattern=[cfg.channels, cfg.azimuths],
+              schedules={k: str(v) for k, v in schedules.items()},
+              rows=list(rows.values()))
 
 
 def run(report: dict, quick: bool, light: bool = False) -> None:
@@ -400,11 +461,29 @@ def main():
                       help="terrains of --continued-fractions: benchmark (this script's four "
                            "stand-in families, as the timings use) or env (a task pool of the "
                            "environment's own default mix, difficulty 1; also per family)")
+  parser.add_argument("--family-batches", type=int, default=0, metavar="ENVS",
+                      help="only time the default pattern's batched cast on the env's mixed "
+                           "task pool and on single-family pools, ENVS envs each, default "
+                           "grid (what the sequential schedule's phases cost; ratios to mixed)")
+  parser.add_argument("--families", default="",
+                      help="with --family-batches: comma-separated families to time alone "
+                           "(default: every family of the default mix)")
+  parser.add_argument("--repeats", type=int, default=5,
+                      help="with --family-batches: timed runs per batch (median reported)")
   args = parser.parse_args()
   report: dict = {}
   if args.terrains != "benchmark" and not args.continued_fractions:
     parser.error("--terrains applies to --continued-fractions only")
-  if args.window_fractions:
+  if (args.families or args.repeats != 5) and not args.family_batches:
+    parser.error("--families and --repeats apply to --family-batches only")
+  if args.repeats < 1:
+    parser.error(f"--repeats={args.repeats} is invalid: accepted values are >= 1")
+  if args.family_batches:
+    from mjx_loco.terrain import TerrainConfig
+    families = [f for f in args.families.split(",") if f] or None
+    report["family_batches"] = family_batch_times(TerrainConfig(), args.family_batches,
+                                                  families, repeats=args.repeats)
+  elif args.window_fractions:
     grid = GridConfig()
     _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)
     report["round1_window_fraction"] = window_fractions(grid, hfield, origins, dirs)

@@ -289,3 +289,28 @@ def test_env_scene_labels_each_env_with_its_pool_family():
                                        families=names)
   assert row["after_round_1_per_family"]["flat"] == 0.0
   assert row["after_round_1_per_family"]["forest"] > 0.0
+
+
+def test_family_batches_time_each_family_alone_beside_the_mix():
+  """``gpu_lidar.family_batch_times`` (``--family-batches``): one row per
+  batch, the mixed pool first with ratio 1; a forest-only batch leaves rays
+  for later rounds and a flat-only one none, so a batch built from the
+  wrong family would fail. Bad families and sizes raise before any pool."""
+  import gpu_lidar
+  from mjx_loco import terrain
+  from mjx_loco.heightfield import GridConfig
+  tcfg = terrain.TerrainConfig(grid=GridConfig(size_x=6.0, size_y=6.0),
+                               d0=terrain.Bounds(1.0, 2.5),
+                               weights={"flat": 1.0, "forest": 1.0})
+  with pytest.raises(ValueError, match="'lava' is not a terrain family"):
+    gpu_lidar.family_batch_times(tcfg, 2, families=["lava"])
+  with pytest.raises(ValueError, match="num_envs=0"):
+    gpu_lidar.family_batch_times(tcfg, 0)
+  report = gpu_lidar.family_batch_times(tcfg, 2, repeats=1)   # default: the mix's families
+  mixed, flat, forest = report["rows"]
+  assert [r["batch"] for r in report["rows"]] == ["mixed", "flat", "forest"]
+  assert mixed["default_ratio_to_mixed"] == 1.0 and "default_compile_s" in mixed
+  assert flat["after_round_1"] == 0.0 and flat["default_rounds_max"] == 1
+  assert forest["after_round_1"] > 0.0 and forest["default_rounds_max"] > 1
+  for row in report["rows"]:
+    assert row["default_cast_s"] > 0 and 0.0 < row["hit_fraction"] <= 1.0
