@@ -245,23 +245,25 @@ def continued_fractions(grid: GridConfig, hfield, origins, dirs, spans=SEARCH_SP
 
 
 def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
-                       schedules=None) -> dict:
+                       variants=None) -> dict:
   """The batched cast's time on the env's mixed pool and on single-family
   batches of the same size (what the sequential schedule's phases and the
   single_family ablation scan), with what round 1 leaves in each.
 
   ``tcfg``: a ``terrain.TerrainConfig`` (its weights make the mixed batch;
   each single-family batch reweights it to that family alone). ``families``:
-  names to time alone (default: every family the mix draws). ``schedules``:
-  name -> ``BATCH_SCHEDULE``-like tuple, each timed on every batch (default:
-  the library's schedule only). One compiled cast per schedule serves every
-  batch (same shapes); compile time is excluded. Ratios are to the mixed
-  batch under the same schedule, so a machine's speed cancels."""
+  names to time alone (default: every family the mix draws). ``variants``:
+  name -> keyword arguments of ``lidar.raycast_heightfield_batch_stats``
+  (``schedule``, ``overflow_share``, ...), each timed on every batch
+  (default: ``{"default": {}}``, the library's defaults). One compiled cast
+  per variant serves every batch (same shapes); compile time is excluded.
+  Ratios are to the mixed batch under the same variant, so a machine's
+  speed cancels."""
   import dataclasses
   from mjx_loco import terrain
   cfg = lidar.DEFAULT
   grid = tcfg.grid
-  schedules = dict(schedules or {"default": lidar.BATCH_SCHEDULE})
+  variants = dict(variants or {"default": {}})
   if families is None:
     families = [n for n, w in zip(terrain.FAMILIES, tcfg.weight_vector) if w > 0]
   for name in families:
@@ -274,10 +276,9 @@ def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
   scenes = {name: env_scene(c, num_envs, cfg)[1:4] for name, c in batches.items()}
   build = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h)))
   rows = {name: dict(batch=name) for name in batches}
-  for sname, schedule in schedules.items():
-    def cast(data, pyr, o, d, sc=schedule):
-      return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr,
-                                                   schedule=sc)
+  for sname, kwargs in variants.items():
+    def cast(data, pyr, o, d, kw=kwargs):
+      return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr, **kw)
     compiled = None
     for name, (hfield, origins, dirs) in scenes.items():
       pyr = build(hfield)
@@ -296,7 +297,9 @@ def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
   return dict(device=str(jax.devices()[0].device_kind), backend=jax.default_backend(),
               num_envs=num_envs, grid=list(grid.shape), repeats=repeats,
               pattern=[cfg.channels, cfg.azimuths],
-              schedules={k: str(v) for k, v in schedules.items()},
+              variants={k: {a: str(b) for a, b in v.items()} for k, v in variants.items()},
+              defaults=dict(schedule=str(lidar.BATCH_SCHEDULE),
+                            overflow_share=lidar.OVERFLOW_SHARE),
               rows=list(rows.values()))
 
 
@@ -468,21 +471,34 @@ def main():
   parser.add_argument("--families", default="",
                       help="with --family-batches: comma-separated families to time alone "
                            "(default: every family of the default mix)")
+  parser.add_argument("--overflow-shares", default="",
+                      help="with --family-batches: comma-separated overflow buffer shares "
+                           "(lidar.OVERFLOW_SHARE) to time, each its own variant (default: "
+                           "the library's)")
   parser.add_argument("--repeats", type=int, default=5,
                       help="with --family-batches: timed runs per batch (median reported)")
   args = parser.parse_args()
   report: dict = {}
   if args.terrains != "benchmark" and not args.continued_fractions:
     parser.error("--terrains applies to --continued-fractions only")
-  if (args.families or args.repeats != 5) and not args.family_batches:
-    parser.error("--families and --repeats apply to --family-batches only")
+  if (args.families or args.overflow_shares or args.repeats != 5) and not args.family_batches:
+    parser.error("--families, --overflow-shares and --repeats apply to --family-batches only")
   if args.repeats < 1:
     parser.error(f"--repeats={args.repeats} is invalid: accepted values are >= 1")
   if args.family_batches:
     from mjx_loco.terrain import TerrainConfig
     families = [f for f in args.families.split(",") if f] or None
+    try:
+      shares = [float(x) for x in args.overflow_shares.split(",") if x]
+      if not all(0.0 < x <= 1.0 for x in shares):
+        raise ValueError
+    except ValueError:
+      parser.error(f"--overflow-shares={args.overflow_shares!r} is invalid: accepted values "
+                   "are comma-separated numbers in (0, 1]")
+    variants = {f"overflow_{x:g}": dict(overflow_share=x) for x in shares} or None
     report["family_batches"] = family_batch_times(TerrainConfig(), args.family_batches,
-                                                  families, repeats=args.repeats)
+                                                  families, repeats=args.repeats,
+                                                  variants=variants)
   elif args.window_fractions:
     grid = GridConfig()
     _, hfield, origins, dirs = benchmark_scene(grid, args.window_fractions)

@@ -328,6 +328,9 @@ BATCH_WINDOW_COLUMNS = 16
 # columns), hence larger per-environment buffers.
 BATCH_SCHEDULE = ((0.14, 1), (0.04, 1), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
+# Rays that overflow every buffer of the schedule are gathered again, this
+# share of the batch at a time, each buffer run until its rays are done.
+OVERFLOW_SHARE = 0.06
 # Round 1 of the batched cast runs the exact window only for rays whose
 # candidate search found a block (``first_window_rays``: 53% of the default
 # pattern's rays on 64 benchmark terrains, 45-68% per family, 100% for the
@@ -801,7 +804,7 @@ def _search_span(grid: GridConfig, max_range: float, block_level: int,
 
 def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
                max_range: float, block_level: int, window: int, schedule, first_share=None,
-               search_blocks=None):
+               search_blocks=None, overflow_share=None):
   """Every ray of a flat batch (from any terrains): (distances, rounds per ray).
 
   Round 1 runs over the whole batch. The rays it leaves unresolved (a
@@ -810,8 +813,9 @@ def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
   ends before the stretch does) are compacted into
   ever smaller buffers, ``schedule`` = ((share of the batch, rounds), ...,
   (share, None)), the last one looping until done; rays that do not fit a
-  buffer carry on in the next, and a final loop over the whole batch takes
-  any left (it runs zero times unless a buffer overflowed).
+  buffer carry on in the next, and a final loop takes any left, gathered
+  ``overflow_share`` (default ``OVERFLOW_SHARE``) of the batch at a time (it
+  runs zero times unless a buffer overflowed).
   """
   num_rays = rays.t_start.shape[0]
   num_block_columns = _search_span(grid, max_range, block_level, search_blocks)
@@ -839,7 +843,10 @@ def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
       out = jax.lax.fori_loop(0, num_rounds, lambda _, s: step(sub_rays, s), init)
     return out
 
-  for share, num_rounds in schedule:
+  def compacted(state, share, num_rounds):
+    """Up to ``share`` of the batch's pending rays, gathered into a buffer
+    and run for ``num_rounds`` rounds (None: until done), written back."""
+    t_hit, rounds, t_next, pending = state
     capacity = max(1, min(num_rays, int(math.ceil(share * num_rays))))
     (index,) = jnp.nonzero(pending, size=capacity, fill_value=0)
     used = jnp.arange(capacity) < jnp.sum(pending)
@@ -851,10 +858,21 @@ def _cast_rays(grid: GridConfig, hf: _Heights, block_max: jax.Array, rays: _Ray,
     t_next = t_next.at[target].set(t_a, mode="drop")
     still = jnp.zeros(num_rays, bool).at[target].set(act, mode="drop")
     pending = jnp.where(jnp.zeros(num_rays, bool).at[target].set(True, mode="drop"), still, pending)
-  # Whatever overflowed the buffers: the whole batch, masked (usually 0 rounds).
-  _, best, _, n = run(rays, t_next, pending, None)
-  t_hit = jnp.minimum(t_hit, best)
-  rounds = rounds + n
+    return t_hit, rounds, t_next, pending
+
+  state = (t_hit, rounds, t_next, pending)
+  for share, num_rounds in schedule:
+    state = compacted(state, share, num_rounds)
+  # Whatever overflowed the buffers (a batch whose terrains leave more rays
+  # than the schedule planned for, e.g. forest alone): gathered again,
+  # ``overflow_share`` of the batch at a time, each buffer run until done.
+  # Zero iterations unless a buffer overflowed. Running the whole batch
+  # masked instead (before 2026-12-19) made a forest-only batch cost 6.2x
+  # the mixed one on CPU (``gpu_lidar.py --family-batches 256``, RESULTS.md).
+  state = jax.lax.while_loop(lambda st: jnp.any(st[3]),
+                             lambda st: compacted(st, overflow_share or OVERFLOW_SHARE, None),
+                             state)
+  t_hit, rounds, _, _ = state
   dist = jnp.minimum(t_hit, rays.t_solid)
   return jnp.where(dist <= max_range, dist, jnp.inf), rounds
 
@@ -937,7 +955,8 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
                                     schedule=BATCH_SCHEDULE,
                                     terrains_t: Optional[jax.Array] = None,
                                     first_share: Optional[float] = BATCH_FIRST_SHARE,
-                                    search_blocks: Optional[int] = BATCH_SEARCH_BLOCKS):
+                                    search_blocks: Optional[int] = BATCH_SEARCH_BLOCKS,
+                                    overflow_share: float = OVERFLOW_SHARE):
   """``raycast_heightfield_batch`` plus the number of search rounds per ray.
 
   ``terrains_t``: optional ``transpose_terrains(grid, terrains)`` (same
@@ -946,10 +965,13 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
   None for an uncompacted round 1 (same results).
   ``search_blocks``: block columns one round's candidate search spans
   (``BATCH_SEARCH_BLOCKS``), None for the whole reach (same results).
+  ``overflow_share``: buffer of the loop that takes rays overflowing every
+  buffer of ``schedule`` (``OVERFLOW_SHARE``; same results).
   """
   _check_float("max_range", max_range, 0.0, 1e4, lo_open=True)
   _check_int("window", window, 2, 4096)
   _check_schedule(schedule)
+  _check_float("overflow_share", overflow_share, 0.0, 1.0, lo_open=True)
   if first_share is not None:
     _check_float("first_share", first_share, 0.0, 1.0, lo_open=True)
   if search_blocks is not None:
@@ -958,11 +980,13 @@ def raycast_heightfield_batch_stats(terrains: jax.Array, grid: GridConfig, origi
   num_envs = np.shape(terrains)[0]
   if num_envs > max_envs_per_cast(grid):
     return _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level,
-                         window, schedule, terrains_t, first_share, search_blocks)
+                         window, schedule, terrains_t, first_share, search_blocks,
+                         overflow_share)
   hf, pyramids, rays, batch, norm = _batch_rays(terrains, grid, origins, directions, max_range,
                                                 pyramids, block_level, terrains_t)
   dist, rounds = _cast_rays(grid, hf, pyramids.block_max.reshape(-1), rays, float(max_range),
-                            block_level, window, schedule, first_share, search_blocks)
+                            block_level, window, schedule, first_share, search_blocks,
+                            overflow_share)
   return dist.reshape(batch) / norm, rounds.reshape(batch)
 
 
@@ -990,7 +1014,7 @@ def group_layout(num_envs: int, limit: int) -> tuple[int, int]:
 
 
 def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, block_level, window,
-                  schedule, terrains_t, first_share, search_blocks):
+                  schedule, terrains_t, first_share, search_blocks, overflow_share):
   """The batched cast over equal groups of environments, one after the other
   (``lax.map``), each small enough for int32 indices: the same distances."""
   terrains = jnp.asarray(terrains, jnp.float32)
@@ -1012,7 +1036,7 @@ def _grouped_cast(terrains, grid, origins, directions, max_range, pyramids, bloc
     return raycast_heightfield_batch_stats(p["terrains"], grid, p["origins"], p["directions"],
                                            max_range, p["pyramids"], block_level, window,
                                            schedule, p["terrains_t"], first_share,
-                                           search_blocks)
+                                           search_blocks, overflow_share)
 
   dist, rounds = jax.lax.map(one, jnp.asarray(starts))
   # Env i is read from its own group (i // size), the overlap's second copy unused.

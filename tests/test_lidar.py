@@ -345,14 +345,26 @@ def test_per_env_vmap_equals_batch(agreement_data, batch_cast):
 
 def test_tiny_buffers_and_heights_input_give_the_same_answers(agreement_data, batch_cast):
   """Overflowing every continuation buffer, and heights instead of hfield data,
-  change nothing: exactness does not depend on the speed knobs."""
+  change nothing: exactness does not depend on the speed knobs. The
+  overflow loop's buffer is shrunk too, so it must gather the leftovers
+  several times over; each ray still takes the rounds it takes anyway."""
   heights = jnp.stack([jnp.asarray(agreement_data["terrains"][n]) for n in agreement_data["names"]])
   sub = slice(0, 1024)
   fn = jax.jit(lambda t, o, d: lidar.raycast_heightfield_batch_stats(
-      t, SMALL, o, d, FAR, schedule=((1e-4, 1), (1e-4, None)))[0])
-  out = np.asarray(fn(heights, agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]))
-  ref = np.asarray(batch_cast[0])[:, sub]
+      t, SMALL, o, d, FAR, schedule=((1e-4, 1), (1e-4, None)), overflow_share=0.02))
+  out, rounds = (np.asarray(x) for x in fn(heights, agreement_data["origins"][:, sub],
+                                           agreement_data["dirs"][:, sub]))
+  ref, ref_rounds = (np.asarray(x)[:, sub] for x in batch_cast)
   assert not compare(out, ref, tol=1e-5).any()
+  np.testing.assert_array_equal(rounds, ref_rounds)
+  # The buffers hold one ray each; the overflow buffer ceil(2% of the rays):
+  # more leftovers than three of those, so the loop ran at least three times.
+  assert (rounds > 1).sum() - 2 > 3 * math.ceil(0.02 * rounds.size)
+  for bad in (0.0, 1.5):
+    with pytest.raises(ValueError, match=f"overflow_share={bad} is invalid"):
+      lidar.raycast_heightfield_batch_stats(heights, SMALL, agreement_data["origins"][:, :4],
+                                            agreement_data["dirs"][:, :4], FAR,
+                                            overflow_share=bad)
 
 
 def test_batches_past_int32_indices_are_cast_in_groups(agreement_data, batch_cast, monkeypatch):
