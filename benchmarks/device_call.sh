@@ -7,6 +7,7 @@
 #   bash benchmarks/device_call.sh train    # issue 7, first 10 minutes (~9.5 min)
 #   bash benchmarks/device_call.sh resume   # issue 7, the next call on the warm machine
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
+#   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
@@ -18,8 +19,8 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|train|resume|eval) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|train|resume|eval" >&2; exit 2 ;;
+  bench|train|resume|eval|lidar) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|train|resume|eval|lidar" >&2; exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
   echo "OUT is unset: the device tool sets it to the folder that comes back" >&2; exit 2
@@ -71,5 +72,13 @@ elif [ "$phase" = eval ]; then
   # (small: carry it back from the g10_small.tgz of a train call).
   run timeout 570 python experiments/physics_transfer.py runs/g10 --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
+elif [ "$phase" = lidar ]; then
+  # Issue 5: what a single-family batch (the sequential schedule's phases,
+  # the single_family ablation) costs the cast beside the mixed pool, at the
+  # benchmark's 4096 envs, for three overflow buffer shares; the families
+  # that leave the most rays after round 1 on CPU (RESULTS.md).
+  run timeout 560 python benchmarks/gpu_lidar.py --family-batches 4096 \
+    --families forest,stairs_down,cliff,flat --overflow-shares 0.06,0.14,0.25 \
+    --json "$OUT/lidar_family_batches.json" > "$OUT/lidar_family.log" 2>&1
 fi
 cat "$OUT/status.txt"

@@ -447,7 +447,7 @@ def run(report: dict, quick: bool, light: bool = False) -> None:
   report["tuning"] = rows
 
 
-def main():
+def main(argv=None):
   parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   parser.add_argument("--quick", action="store_true", help="toy size (CPU smoke run)")
   parser.add_argument("--json", default="", help="also write the report to this JSON file")
@@ -477,7 +477,7 @@ def main():
                            "the library's)")
   parser.add_argument("--repeats", type=int, default=5,
                       help="with --family-batches: timed runs per batch (median reported)")
-  args = parser.parse_args()
+  args = parser.parse_args(argv)
   report: dict = {}
   if args.terrains != "benchmark" and not args.continued_fractions:
     parser.error("--terrains applies to --continued-fractions only")
@@ -522,6 +522,7 @@ def main():
   if args.json:
     with open(args.json, "w") as f:
       f.write(text)
+  return report
 
 
 if __name__ == "__main__":

@@ -195,7 +195,7 @@ class _Parsed(Exception):
   pass
 
 
-@pytest.mark.parametrize("phase", ["bench", "train", "resume", "eval"])
+@pytest.mark.parametrize("phase", ["bench", "train", "resume", "eval", "lidar"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
   """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
   ``timeout``, the timeouts sum to what one 10-minute device command holds
@@ -213,10 +213,12 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   pieces = [shlex.split(l[2:]) for l in (out / "status.txt").read_text().splitlines()
             if l.startswith("+ ")]
   assert pieces
+  import gpu_lidar
   from experiments import physics_transfer
   from mjx_loco import train
   mains = {"benchmarks/gpu_suite.py": gpu_suite.main, "mjx_loco.train": train.main,
-           "experiments/physics_transfer.py": physics_transfer.main}
+           "experiments/physics_transfer.py": physics_transfer.main,
+           "benchmarks/gpu_lidar.py": gpu_lidar.main}
   original = argparse.ArgumentParser.parse_args
 
   def parse_then_stop(self, args=None, namespace=None):
