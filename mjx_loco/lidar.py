@@ -330,6 +330,10 @@ BATCH_SCHEDULE = ((0.14, 1), (0.04, 1), (0.01, None))
 PER_ENV_SCHEDULE = ((0.25, 2), (0.06, None))
 # Rays that overflow every buffer of the schedule are gathered again, this
 # share of the batch at a time, each buffer run until its rays are done.
+# Only a forest-only batch overflows on the env's terrains: its cast took
+# 1.8x the mixed pool's with 6%, 1.6x with 14% (within noise), 2.3x with
+# 25% on CPU (``python benchmarks/gpu_lidar.py --family-batches 256
+# --overflow-shares 0.06,0.14,0.25``, RESULTS.md); the GPU is unmeasured.
 OVERFLOW_SHARE = 0.06
 # Round 1 of the batched cast runs the exact window only for rays whose
 # candidate search found a block (``first_window_rays``: 53% of the default
@@ -352,7 +356,8 @@ BATCH_FIRST_SHARE = 0.7
 # 3.8%, but 23.6% on forest (a tree's block is a candidate for every ray
 # below its top): a forest-only batch (sequential schedule,
 # single_family) overflows the first buffer, which costs time, not
-# accuracy (``--terrains env``, RESULTS.md). On CPU the cast takes 20-33% less time
+# accuracy (``--terrains env``, RESULTS.md): 1.8x the mixed pool's cast on
+# CPU with the overflow loop (``OVERFLOW_SHARE``), 6.2x before it. On CPU the cast takes 20-33% less time
 # than with the whole reach (two runs of ``benchmarks/test_bench_lidar.py``,
 # RESULTS.md); on a GPU the gain is not measured yet.
 BATCH_SEARCH_BLOCKS = 16
