@@ -357,9 +357,12 @@ BATCH_FIRST_SHARE = 0.7
 # below its top): a forest-only batch (sequential schedule,
 # single_family) overflows the first buffer, which costs time, not
 # accuracy (``--terrains env``, RESULTS.md): 1.8x the mixed pool's cast on
-# CPU with the overflow loop (``OVERFLOW_SHARE``), 6.2x before it. On CPU the cast takes 20-33% less time
-# than with the whole reach (two runs of ``benchmarks/test_bench_lidar.py``,
-# RESULTS.md); on a GPU the gain is not measured yet.
+# CPU with the overflow loop (``OVERFLOW_SHARE``), 6.2x before it. On CPU
+# the cast takes 20-33% less time than with the whole reach (two runs of
+# ``benchmarks/test_bench_lidar.py``, RESULTS.md); on an H200 a full scan
+# of 4096 envs takes 3.43 vs 4.84 ms, 18.1% vs 25.5% of the paper physics
+# step (``gpu_suite.py --sections physics,lidar --lidar-light``, revision
+# 231b856, RESULTS.md).
 BATCH_SEARCH_BLOCKS = 16
 
 
