@@ -3,7 +3,8 @@
 # most, so every piece has its own `timeout` and writes its JSON/log under
 # $OUT as it goes: a command cut off still returns what it measured).
 #
-#   bash benchmarks/device_call.sh bench    # issues 5 and 6 (~9 min)
+#   bash benchmarks/device_call.sh bench    # issues 5 and 6: the share, the matched row (~9 min)
+#   bash benchmarks/device_call.sh sweep    # issue 6: the env step at 1024-16384 envs
 #   bash benchmarks/device_call.sh train    # issue 7, first 10 minutes (~9.5 min)
 #   bash benchmarks/device_call.sh resume   # issue 7, the next call on the warm machine
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
@@ -19,8 +20,8 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|train|resume|eval|lidar) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|train|resume|eval|lidar" >&2; exit 2 ;;
+  bench|sweep|train|resume|eval|lidar) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|lidar" >&2; exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
   echo "OUT is unset: the device tool sets it to the folder that comes back" >&2; exit 2
@@ -42,17 +43,27 @@ export MJX_LOCO_REV="${MJX_LOCO_REV:-unknown}"
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then
-  # Issue 5: the scan's share of the paper physics step, both in one process.
-  run timeout 135 python benchmarks/gpu_suite.py --sections physics,lidar --physics paper \
+  # Issues 5 and 6 again at this revision. On 2026-12-19 (H200, 231b856) a
+  # cold machine ran past all three earlier timeouts here (135 s for the
+  # share, 290 s for a precompiled 4-size sweep, 115 s for Playground's Go1:
+  # its compile alone is ~65 s); warm, the share took 53 s, one env size
+  # ~60 s and the Go1 env 135 s (benchmarks/RESULTS.md). So: the scan's
+  # share of the paper physics step (one process), then the matched physics
+  # beside Playground's Go1 rough env (one process, as at fd91060).
+  run timeout 200 python benchmarks/gpu_suite.py --sections physics,lidar --physics paper \
     --sizes 4096 --lidar-light --out "$OUT/suite_share.json" > "$OUT/suite_share.log" 2>&1
-  # Issue 6: the env-step sweep (every size compiled at once, each timed in
-  # its own process from the cache), then Playground's Go1 rough env.
-  run timeout 290 python benchmarks/gpu_suite.py --sections env --sizes 1024,4096,8192,16384 \
-    --env-variants plain,resets --precompile-env --out "$OUT/suite_env.json" \
-    > "$OUT/suite_env.log" 2>&1
-  run timeout 115 python benchmarks/gpu_suite.py --sections peers --peers .peers \
-    --peer-envs Go1JoystickRoughTerrain --peer-sizes 8192 --out "$OUT/suite_peers.json" \
-    > "$OUT/suite_peers.log" 2>&1
+  run timeout 330 python benchmarks/gpu_suite.py --sections physics,peers --sizes 8192 \
+    --physics matched_playground_dt,paper --peers .peers --peer-envs Go1JoystickRoughTerrain \
+    --peer-sizes 8192 --out "$OUT/suite_matched.json" > "$OUT/suite_matched.log" 2>&1
+elif [ "$phase" = sweep ]; then
+  # Issue 6's env-step sweep, one process per size (each ~60 s warm; cold,
+  # the reset and step compile first), the resets variant at 1024.
+  for n in 16384 8192 4096; do
+    run timeout 120 python benchmarks/gpu_suite.py --sections env --sizes "$n" \
+      --env-variants plain --out "$OUT/suite_env_$n.json" > "$OUT/suite_env_$n.log" 2>&1
+  done
+  run timeout 200 python benchmarks/gpu_suite.py --sections env --sizes 1024 \
+    --env-variants plain,resets --out "$OUT/suite_env_1024.json" > "$OUT/suite_env_1024.log" 2>&1
 elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # Issue 7: the GPU preset at the fast physics, 7 minutes of this call's
   # training loop (compilation included; the task pool's reset comes before
