@@ -258,7 +258,9 @@ def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
   (default: ``{"default": {}}``, the library's defaults). One compiled cast
   per variant serves every batch (same shapes); compile time is excluded.
   Ratios are to the mixed batch under the same variant, so a machine's
-  speed cancels."""
+  speed cancels. ``after_round_1`` and ``hit_fraction`` are the last
+  variant's: the same for every variant unless one changes round 1
+  (``search_blocks``)."""
   import dataclasses
   from mjx_loco import terrain
   cfg = lidar.DEFAULT

@@ -90,8 +90,9 @@ the 16-block search span). The rest, whose window ended without a hit (or
 whose span ended without a candidate), are compacted into small buffers
 (``BATCH_SCHEDULE``: 14% of the batch for one round, 4% for one, then 1%
 until done) so the finishing loop runs over few rays; rays that overflow a
-buffer carry on in the next one and finally in the full batch, so the
-result never depends on the buffer sizes.
+buffer carry on in the next one and finally in a loop that gathers them
+``OVERFLOW_SHARE`` (6%) of the batch at a time, so the result never
+depends on the buffer sizes.
 ``raycast_heightfield_batch`` compacts across all environments (the fast
 path: 5.4 ms for 4096 x 16 x 32 rays on an H100 on 2026-12-14, 4.3x faster
 than the per-env cast under ``vmap`` (23.2 ms) and faster than a naive
