@@ -275,15 +275,17 @@ def family_batch_times(tcfg, num_envs: int, families=None, repeats: int = 5,
   if num_envs < 1:
     raise ValueError(f"num_envs={num_envs} is invalid: accepted values are >= 1")
   batches = {"mixed": tcfg, **{n: dataclasses.replace(tcfg, weights={n: 1.0}) for n in families}}
-  scenes = {name: env_scene(c, num_envs, cfg)[1:4] for name, c in batches.items()}
   build = jax.jit(jax.vmap(lambda h: lidar.build_pyramid(grid, h)))
+  scenes = {}
+  for name, c in batches.items():   # pyramids built once, outside the timings
+    _, hfield, origins, dirs = env_scene(c, num_envs, cfg)[:4]
+    scenes[name] = (hfield, build(hfield), origins, dirs)
   rows = {name: dict(batch=name) for name in batches}
   for sname, kwargs in variants.items():
     def cast(data, pyr, o, d, kw=kwargs):
       return lidar.raycast_heightfield_batch_stats(data, grid, o, d, cfg.max_range, pyr, **kw)
     compiled = None
-    for name, (hfield, origins, dirs) in scenes.items():
-      pyr = build(hfield)
+    for name, (hfield, pyr, origins, dirs) in scenes.items():
       if compiled is None:
         t0 = time.perf_counter()
         compiled = jax.jit(cast).lower(hfield, pyr, origins, dirs).compile()

@@ -316,3 +316,5 @@ def test_family_batches_time_each_family_alone_beside_the_mix():
   assert forest["after_round_1"] > 0.0 and forest["default_rounds_max"] > 1
   for row in report["rows"]:
     assert row["default_cast_s"] > 0 and 0.0 < row["hit_fraction"] <= 1.0
+    assert row["default_ratio_to_mixed"] == pytest.approx(row["default_cast_s"]
+                                                          / mixed["default_cast_s"])
