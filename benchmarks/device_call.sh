@@ -69,9 +69,11 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # training loop (compilation included; the task pool's reset comes before
   # it). The policy and metrics come back; the checkpoints (over 100 MB)
   # stay on the machine: a later `resume` call needs the same warm machine.
-  start=(--out runs/g10)
-  [ "$phase" = resume ] && start=(--resume runs/g10)
-  run timeout 560 python -m mjx_loco.train --preset gpu --physics fast --minutes 7 \
+  # The budget counts from the loop's start (after the reset): a cold
+  # machine's first call spends longer before it, so it gets 6.5 minutes.
+  start=(--out runs/g10 --minutes 6.5)
+  [ "$phase" = resume ] && start=(--resume runs/g10 --minutes 7)
+  run timeout 560 python -m mjx_loco.train --preset gpu --physics fast \
     --steps 150000000 --no-eval --no-progress "${start[@]}" > "$OUT/train.log" 2>&1
   if [ -z "${DRY_RUN:-}" ] && [ -d runs/g10 ]; then
     tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
