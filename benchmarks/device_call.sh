@@ -5,7 +5,7 @@
 #
 #   bash benchmarks/device_call.sh bench    # issues 5 and 6: the share, the matched row (~9 min)
 #   bash benchmarks/device_call.sh sweep    # issue 6: the env step at 1024-16384 envs
-#   bash benchmarks/device_call.sh train    # issue 7, first 10 minutes (~9.5 min)
+#   bash benchmarks/device_call.sh train    # issue 7, the first training call (~9 min)
 #   bash benchmarks/device_call.sh resume   # issue 7, the next call on the warm machine
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
@@ -69,11 +69,12 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # training loop (compilation included; the task pool's reset comes before
   # it). The policy and metrics come back; the checkpoints (over 100 MB)
   # stay on the machine: a later `resume` call needs the same warm machine.
-  # The budget counts from the loop's start (after the reset): a cold
-  # machine's first call spends longer before it, so it gets 6.5 minutes.
-  start=(--out runs/g10 --minutes 6.5)
-  [ "$phase" = resume ] && start=(--resume runs/g10 --minutes 7)
-  run timeout 560 python -m mjx_loco.train --preset gpu --physics fast \
+  # The budget counts from the loop's start (after the reset: ~85 s on a
+  # cold H100 on 2026-12-14), so a cold machine's first call gets 6 minutes,
+  # the resume on the warm machine 6.5.
+  start=(--out runs/g10 --minutes 6)
+  [ "$phase" = resume ] && start=(--resume runs/g10 --minutes 6.5)
+  run timeout 520 python -m mjx_loco.train --preset gpu --physics fast \
     --steps 150000000 --no-eval --no-progress "${start[@]}" > "$OUT/train.log" 2>&1
   if [ -z "${DRY_RUN:-}" ] && [ -d runs/g10 ]; then
     tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
