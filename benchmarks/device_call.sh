@@ -8,6 +8,7 @@
 #   bash benchmarks/device_call.sh train    # issue 7, the first training call (~9 min)
 #   bash benchmarks/device_call.sh resume   # issue 7, the next call on the warm machine
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
+#   bash benchmarks/device_call.sh resume_eval  # issue 7: a shorter resume, then eval, one call
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #
@@ -20,8 +21,9 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|sweep|train|resume|eval|lidar) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|lidar" >&2; exit 2 ;;
+  bench|sweep|train|resume|eval|resume_eval|lidar) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar" >&2
+     exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
   echo "OUT is unset: the device tool sets it to the folder that comes back" >&2; exit 2
@@ -80,6 +82,18 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
     tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
       2>> "$OUT/status.txt"
   fi
+elif [ "$phase" = resume_eval ]; then
+  # Issue 7 when the session's device time holds only two calls: the
+  # resume on the warm machine for 4 minutes of loop, then the same
+  # evaluation as `eval` (its paper-physics env compiles here: ~4 minutes).
+  run timeout 340 python -m mjx_loco.train --preset gpu --physics fast \
+    --steps 150000000 --no-eval --no-progress --resume runs/g10 --minutes 4 > "$OUT/train.log" 2>&1
+  if [ -z "${DRY_RUN:-}" ] && [ -d runs/g10 ]; then
+    tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
+      2>> "$OUT/status.txt"
+  fi
+  run timeout 245 python experiments/physics_transfer.py runs/g10 --physics paper \
+    --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = eval ]; then
   # Issue 7's evaluation at the paper's 1 kHz: 84 episodes x 12 families
   # (>= 1000), the policy beside the open-loop TG. Needs runs/g10/policy

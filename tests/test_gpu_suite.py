@@ -195,7 +195,8 @@ class _Parsed(Exception):
   pass
 
 
-@pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "lidar"])
+@pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "resume_eval",
+                                   "lidar"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
   """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
   ``timeout``, the timeouts sum to what one 10-minute device command holds
