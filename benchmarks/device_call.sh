@@ -11,6 +11,8 @@
 #   bash benchmarks/device_call.sh resume_eval  # issue 7: a shorter resume, then eval, one call
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
+#   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
+#                                   # (train.VARIANTS), in runs/g10_<variant>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -42,6 +44,13 @@ fi
 export PYTHONPATH="$PWD:/tmp/site" PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
 export MJX_LOCO_JAX_CACHE="${MJX_LOCO_JAX_CACHE:-$PWD/.jax_cache_gpu}"
 export MJX_LOCO_REV="${MJX_LOCO_REV:-unknown}"
+variant="${VARIANT:-full}"
+case "$variant" in  # single_family needs --families: not a phase's run
+  full|reactive|blind|sequential|curriculum) ;;
+  *) echo "VARIANT=$variant: accepted full|reactive|blind|sequential|curriculum" >&2; exit 2 ;;
+esac
+rundir=runs/g10
+[ "$variant" = full ] || rundir="runs/g10_$variant"
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then
@@ -74,31 +83,33 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # The budget counts from the loop's start (after the reset: ~85 s on a
   # cold H100 on 2026-12-14), so a cold machine's first call gets 6 minutes,
   # the resume on the warm machine 6.5.
-  start=(--out runs/g10 --minutes 6)
-  [ "$phase" = resume ] && start=(--resume runs/g10 --minutes 6.5)
-  run timeout 520 python -m mjx_loco.train --preset gpu --physics fast \
+  start=(--out "$rundir" --minutes 6)
+  [ "$phase" = resume ] && start=(--resume "$rundir" --minutes 6.5)
+  run timeout 520 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress "${start[@]}" > "$OUT/train.log" 2>&1
-  if [ -z "${DRY_RUN:-}" ] && [ -d runs/g10 ]; then
-    tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
+  if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
+    tar czf "$OUT/$(basename "$rundir")_small.tgz" "$rundir/policy" "$rundir/curve.png" \
+      "$rundir/metrics.jsonl" \
       2>> "$OUT/status.txt"
   fi
 elif [ "$phase" = resume_eval ]; then
   # Issue 7 when the session's device time holds only two calls: the
   # resume on the warm machine for 4 minutes of loop, then the same
   # evaluation as `eval` (its paper-physics env compiles here: ~4 minutes).
-  run timeout 340 python -m mjx_loco.train --preset gpu --physics fast \
-    --steps 150000000 --no-eval --no-progress --resume runs/g10 --minutes 4 > "$OUT/train.log" 2>&1
-  if [ -z "${DRY_RUN:-}" ] && [ -d runs/g10 ]; then
-    tar czf "$OUT/g10_small.tgz" runs/g10/policy runs/g10/curve.png runs/g10/metrics.jsonl \
+  run timeout 340 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
+    --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 4 > "$OUT/train.log" 2>&1
+  if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
+    tar czf "$OUT/$(basename "$rundir")_small.tgz" "$rundir/policy" "$rundir/curve.png" \
+      "$rundir/metrics.jsonl" \
       2>> "$OUT/status.txt"
   fi
-  run timeout 245 python experiments/physics_transfer.py runs/g10 --physics paper \
+  run timeout 245 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = eval ]; then
   # Issue 7's evaluation at the paper's 1 kHz: 84 episodes x 12 families
-  # (>= 1000), the policy beside the open-loop TG. Needs runs/g10/policy
+  # (>= 1000), the policy beside the open-loop TG. Needs $rundir/policy
   # (small: carry it back from the g10_small.tgz of a train call).
-  run timeout 570 python experiments/physics_transfer.py runs/g10 --physics paper \
+  run timeout 570 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,

@@ -242,6 +242,36 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   assert usage.returncode == 2 and "usage" in usage.stderr
 
 
+def test_device_call_training_phases_take_the_variant(tmp_path):
+  """``VARIANT=blind`` gives the training phases the ablation's flag and its
+  own run directory (the full run's checkpoints stay apart); a variant the
+  phases cannot run is refused before anything starts."""
+  import shlex
+  import subprocess
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  script = os.path.join(root, "benchmarks", "device_call.sh")
+
+  def pieces(variant, phase):
+    out = tmp_path / f"{variant}_{phase}"
+    proc = subprocess.run(["bash", script, phase], cwd=root, capture_output=True, text=True,
+                          env=dict(os.environ, DRY_RUN="1", OUT=str(out), VARIANT=variant))
+    assert proc.returncode == 0, proc.stderr
+    return [shlex.split(l[2:]) for l in (out / "status.txt").read_text().splitlines()
+            if l.startswith("+ ")]
+  for phase in ("train", "resume", "resume_eval"):
+    train_cmd = pieces("blind", phase)[0]
+    assert train_cmd[train_cmd.index("--variant") + 1] == "blind"
+    run_flag = "--out" if phase == "train" else "--resume"
+    assert train_cmd[train_cmd.index(run_flag) + 1] == "runs/g10_blind"
+    full_cmd = pieces("full", phase)[0]
+    assert full_cmd[full_cmd.index(run_flag) + 1] == "runs/g10"
+  assert pieces("blind", "resume_eval")[1][4] == "runs/g10_blind"
+  bad = subprocess.run(["bash", script, "train"], cwd=root, capture_output=True, text=True,
+                       env=dict(os.environ, DRY_RUN="1", OUT=str(tmp_path / "bad"),
+                                VARIANT="single_family"))
+  assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr
+
+
 def test_continued_fractions_count_the_rays_each_round_leaves():
   """``gpu_lidar.continued_fractions`` (what sizes ``lidar.BATCH_SCHEDULE``'s
   buffers) reports, per span, shares that fall round by round, agree with
