@@ -10,6 +10,7 @@
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
 #   bash benchmarks/device_call.sh resume_eval  # issue 7: a shorter resume, then eval, one call
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
+#   bash benchmarks/device_call.sh ppo      # issue 7: training env steps/s beside Playground's PPO
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
@@ -23,8 +24,8 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|sweep|train|resume|eval|resume_eval|lidar) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar" >&2
+  bench|sweep|train|resume|eval|resume_eval|lidar|ppo) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar|ppo" >&2
      exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
@@ -111,6 +112,16 @@ elif [ "$phase" = eval ]; then
   # (small: carry it back from the g10_small.tgz of a train call).
   run timeout 570 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
+elif [ "$phase" = ppo ]; then
+  # Issue 7: PPO training throughput, learning included, at the GPU preset
+  # (1 kHz x 10, 4096 envs; compile excluded), then Playground's own Go1
+  # rough-terrain PPO recipe (8192 envs) in the same call; both print as
+  # they go. Cold on 2026-12-14 (H100) our first iteration came 278 s in;
+  # the peer's first evaluation came 96 s in (FACTS.md).
+  run timeout 320 python benchmarks/gpu_train.py --iterations 20 \
+    --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
+  run timeout 260 python benchmarks/peer_ppo.py --peers .peers --steps 20000000 --evals 5 \
+    --json "$OUT/peer_ppo.json" > "$OUT/peer_ppo.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,
   # the single_family ablation) costs the cast beside the mixed pool, at the

@@ -56,10 +56,12 @@ def run(report: dict, quick: bool, num_envs=None, iterations=None) -> None:
   state, env_state = r.trainer.init(cfg.seed)
   jax.block_until_ready(env_state.obs)
   report["init_s"] = round(time.perf_counter() - t0, 1)
+  print(json.dumps(dict(init_s=report["init_s"])), flush=True)  # a cut-off run shows how far
   t0 = time.perf_counter()
   state, env_state, metrics = r.trainer.iteration(state, env_state)
   jax.block_until_ready(metrics)
   report["first_iteration_s"] = round(time.perf_counter() - t0, 1)
+  print(json.dumps(dict(first_iteration_s=report["first_iteration_s"])), flush=True)
   times = []
   for _ in range(iterations):
     t0 = time.perf_counter()

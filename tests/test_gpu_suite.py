@@ -196,7 +196,7 @@ class _Parsed(Exception):
 
 
 @pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "resume_eval",
-                                   "lidar"])
+                                   "lidar", "ppo"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
   """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
   ``timeout``, the timeouts sum to what one 10-minute device command holds
@@ -215,11 +215,14 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
             if l.startswith("+ ")]
   assert pieces
   import gpu_lidar
+  import gpu_train
+  import peer_ppo
   from experiments import physics_transfer
   from mjx_loco import train
   mains = {"benchmarks/gpu_suite.py": gpu_suite.main, "mjx_loco.train": train.main,
            "experiments/physics_transfer.py": physics_transfer.main,
-           "benchmarks/gpu_lidar.py": gpu_lidar.main}
+           "benchmarks/gpu_lidar.py": gpu_lidar.main, "benchmarks/gpu_train.py": gpu_train.main,
+           "benchmarks/peer_ppo.py": peer_ppo.main}
   original = argparse.ArgumentParser.parse_args
 
   def parse_then_stop(self, args=None, namespace=None):
@@ -349,3 +352,25 @@ def test_family_batches_time_each_family_alone_beside_the_mix():
     assert row["default_cast_s"] > 0 and 0.0 < row["hit_fraction"] <= 1.0
     assert row["default_ratio_to_mixed"] == pytest.approx(row["default_cast_s"]
                                                           / mixed["default_cast_s"])
+
+
+def test_peer_ppo_rates_come_from_the_progress_calls():
+  """``peer_ppo.summarize``: each gap between Brax's progress calls gives its
+  own rate, the steady figure is the last gap's (the first, and on jax
+  0.10/0.11 the second, hold a compilation), and the with-compile figure
+  counts every step over the whole time; too few calls or bad flags raise
+  before the peer is imported."""
+  import peer_ppo
+  calls = [(0, 100.0), (1000, 160.0), (2000, 200.0), (3000, 204.0)]
+  rep = peer_ppo.summarize(calls)
+  assert [g["env_steps_per_s"] for g in rep["gaps"]] == [17, 25, 250]
+  assert [g["wall_s"] for g in rep["gaps"]] == [60.0, 40.0, 4.0]
+  assert rep["steady_env_steps_per_s"] == 250
+  assert rep["with_compile_env_steps_per_s"] == round(3000 / 104.0)
+  assert rep["total_env_steps"] == 3000 and rep["progress_calls"] == 4
+  with pytest.raises(ValueError, match="calls=2"):
+    peer_ppo.summarize(calls[:2])
+  for argv, text in ((["--evals", "2"], "evals=2"), (["--steps", "0"], "steps=0"),
+                     (["--envs", "0"], "num_envs=0")):
+    with pytest.raises(ValueError, match=text):
+      peer_ppo.main(argv + ["--peers", "/nonexistent"])
