@@ -118,9 +118,11 @@ elif [ "$phase" = ppo ]; then
   # rough-terrain PPO recipe (8192 envs) in the same call; both print as
   # they go. Cold on 2026-12-14 (H100) our first iteration came 278 s in;
   # the peer's first evaluation came 96 s in (FACTS.md).
-  run timeout 320 python benchmarks/gpu_train.py --iterations 20 \
+  # The peer's second epoch compiles again (peer_ppo.summarize), so 4
+  # evaluations leave one clean gap.
+  run timeout 295 python benchmarks/gpu_train.py --iterations 20 \
     --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
-  run timeout 260 python benchmarks/peer_ppo.py --peers .peers --steps 20000000 --evals 5 \
+  run timeout 270 python benchmarks/peer_ppo.py --peers .peers --steps 16000000 --evals 4 \
     --json "$OUT/peer_ppo.json" > "$OUT/peer_ppo.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,
