@@ -119,10 +119,12 @@ elif [ "$phase" = ppo ]; then
   # they go. Cold on 2026-12-14 (H100) our first iteration came 278 s in;
   # the peer's first evaluation came 96 s in (FACTS.md).
   # The peer's second epoch compiles again (peer_ppo.summarize), so 4
-  # evaluations leave one clean gap.
-  run timeout 295 python benchmarks/gpu_train.py --iterations 20 \
+  # evaluations leave one clean gap. Sized (~8 minutes) to fit a session
+  # whose other device time went on failed starts; since then our compile
+  # shrank (71fd808), so ~200 s to the first iteration is expected.
+  run timeout 250 python benchmarks/gpu_train.py --iterations 8 \
     --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
-  run timeout 270 python benchmarks/peer_ppo.py --peers .peers --steps 16000000 --evals 4 \
+  run timeout 215 python benchmarks/peer_ppo.py --peers .peers --steps 12000000 --evals 4 \
     --json "$OUT/peer_ppo.json" > "$OUT/peer_ppo.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,
