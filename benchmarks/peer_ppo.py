@@ -51,9 +51,11 @@ def check_args(steps: int, evals: int, num_envs=None) -> None:
 def summarize(calls) -> dict:
   """Rates from ``progress_fn`` calls ``[(env_steps, wall_s), ...]`` (the
   first is the evaluation before training, at step 0). Every gap's rate is
-  kept: on jax 0.10/0.11 the second epoch can compile again too (its input
-  state comes out of the first epoch with another sharding than the shim's
-  replicated start), so the steady figure is the last gap's."""
+  kept: on jax 0.10 (CPU, benchmarks/RESULTS.md) the second gap took as long
+  as the first, so the second epoch compiles again (likely because its input
+  state leaves the first epoch with another sharding than the shim's
+  replicated start; not traced further), and the steady figure is the last
+  gap's."""
   if len(calls) < 3:
     raise ValueError(f"calls={len(calls)} is invalid: accepted range is [3, inf) progress calls")
   gaps = [dict(env_steps=s1 - s0, wall_s=round(t1 - t0, 2),
