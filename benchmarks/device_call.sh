@@ -96,7 +96,8 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
 elif [ "$phase" = resume_eval ]; then
   # Issue 7 when the session's device time holds only two calls: the
   # resume on the warm machine for 4 minutes of loop, then the same
-  # evaluation as `eval` (its paper-physics env compiles here: ~4 minutes).
+  # evaluation as `eval`. Its paper-physics env compiles in this call; how
+  # long that takes on a GPU is unmeasured, so 245 s may prove short.
   run timeout 340 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 4 > "$OUT/train.log" 2>&1
   if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
@@ -119,12 +120,12 @@ elif [ "$phase" = ppo ]; then
   # they go. Cold on 2026-12-14 (H100) our first iteration came 278 s in;
   # the peer's first evaluation came 96 s in (FACTS.md).
   # The peer's second epoch compiles again (peer_ppo.summarize), so 4
-  # evaluations leave one clean gap. Sized (~8 minutes) to fit a session
-  # whose other device time went on failed starts; since then our compile
-  # shrank (71fd808), so ~200 s to the first iteration is expected.
-  run timeout 250 python benchmarks/gpu_train.py --iterations 8 \
+  # evaluations leave one clean gap. Neither has been timed cold on a GPU
+  # at this revision (our compile shrank on CPU since, 71fd808): if a piece
+  # runs past its timeout, its log still shows how far it got.
+  run timeout 295 python benchmarks/gpu_train.py --iterations 20 \
     --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
-  run timeout 215 python benchmarks/peer_ppo.py --peers .peers --steps 12000000 --evals 4 \
+  run timeout 270 python benchmarks/peer_ppo.py --peers .peers --steps 16000000 --evals 4 \
     --json "$OUT/peer_ppo.json" > "$OUT/peer_ppo.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,
