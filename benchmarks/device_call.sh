@@ -31,6 +31,12 @@ esac
 if [ -z "${OUT:-}" ]; then
   echo "OUT is unset: the device tool sets it to the folder that comes back" >&2; exit 2
 fi
+pack_run() {  # the run's small outputs come back; its checkpoints stay on the machine
+  if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
+    tar czf "$OUT/$(basename "$rundir")_small.tgz" "$rundir/policy" "$rundir/curve.png" \
+      "$rundir/metrics.jsonl" 2>> "$OUT/status.txt"
+  fi
+}
 run() {  # log and run one piece; its status goes to $OUT/status.txt
   echo "+ $*" | tee -a "$OUT/status.txt"
   [ -n "${DRY_RUN:-}" ] && return 0
@@ -88,11 +94,7 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   [ "$phase" = resume ] && start=(--resume "$rundir" --minutes 6.5)
   run timeout 520 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress "${start[@]}" > "$OUT/train.log" 2>&1
-  if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
-    tar czf "$OUT/$(basename "$rundir")_small.tgz" "$rundir/policy" "$rundir/curve.png" \
-      "$rundir/metrics.jsonl" \
-      2>> "$OUT/status.txt"
-  fi
+  pack_run
 elif [ "$phase" = resume_eval ]; then
   # Issue 7 when the session's device time holds only two calls: the
   # resume on the warm machine for 4 minutes of loop, then the same
@@ -100,11 +102,7 @@ elif [ "$phase" = resume_eval ]; then
   # long that takes on a GPU is unmeasured, so 245 s may prove short.
   run timeout 340 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 4 > "$OUT/train.log" 2>&1
-  if [ -z "${DRY_RUN:-}" ] && [ -d "$rundir" ]; then
-    tar czf "$OUT/$(basename "$rundir")_small.tgz" "$rundir/policy" "$rundir/curve.png" \
-      "$rundir/metrics.jsonl" \
-      2>> "$OUT/status.txt"
-  fi
+  pack_run
   run timeout 245 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = eval ]; then

@@ -195,6 +195,22 @@ class _Parsed(Exception):
   pass
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEVICE_CALL = os.path.join(ROOT, "benchmarks", "device_call.sh")
+
+
+def _dry_run(phase, out, **env):
+  """``DRY_RUN=1 bash device_call.sh PHASE``: the process and the pieces it
+  logged, each split into its argv."""
+  import shlex
+  import subprocess
+  proc = subprocess.run(["bash", DEVICE_CALL, phase], cwd=ROOT, capture_output=True, text=True,
+                        env=dict(os.environ, DRY_RUN="1", OUT=str(out), **env))
+  status = out / "status.txt"
+  lines = status.read_text().splitlines() if status.exists() else []
+  return proc, [shlex.split(l[2:]) for l in lines if l.startswith("+ ")]
+
+
 @pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "resume_eval",
                                    "lidar", "ppo"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
@@ -203,16 +219,9 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   beside the wheel install, and every piece's flags are accepted by its
   program's own parser (a renamed flag fails here, not on the GPU)."""
   import argparse
-  import shlex
   import subprocess
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  out = tmp_path / "out"
-  proc = subprocess.run(["bash", os.path.join(root, "benchmarks", "device_call.sh"), phase],
-                        cwd=root, env=dict(os.environ, DRY_RUN="1", OUT=str(out)),
-                        capture_output=True, text=True)
+  proc, pieces = _dry_run(phase, tmp_path / "out")
   assert proc.returncode == 0, proc.stderr
-  pieces = [shlex.split(l[2:]) for l in (out / "status.txt").read_text().splitlines()
-            if l.startswith("+ ")]
   assert pieces
   import gpu_lidar
   import gpu_train
@@ -240,8 +249,7 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
       # for the GPU preset on an H100 (experiments/results/gpu_fast_2026-12-14)
       assert parsed.value.args[0].minutes * 60 + 90 <= int(cmd[1])
   assert total <= 590, (phase, total)
-  usage = subprocess.run(["bash", os.path.join(root, "benchmarks", "device_call.sh"), "nope"],
-                         cwd=root, capture_output=True, text=True)
+  usage = subprocess.run(["bash", DEVICE_CALL, "nope"], cwd=ROOT, capture_output=True, text=True)
   assert usage.returncode == 2 and "usage" in usage.stderr
 
 
@@ -249,18 +257,10 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
   """``VARIANT=blind`` gives the training phases the ablation's flag and its
   own run directory (the full run's checkpoints stay apart); a variant the
   phases cannot run is refused before anything starts."""
-  import shlex
-  import subprocess
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  script = os.path.join(root, "benchmarks", "device_call.sh")
-
   def pieces(variant, phase):
-    out = tmp_path / f"{variant}_{phase}"
-    proc = subprocess.run(["bash", script, phase], cwd=root, capture_output=True, text=True,
-                          env=dict(os.environ, DRY_RUN="1", OUT=str(out), VARIANT=variant))
+    proc, logged = _dry_run(phase, tmp_path / f"{variant}_{phase}", VARIANT=variant)
     assert proc.returncode == 0, proc.stderr
-    return [shlex.split(l[2:]) for l in (out / "status.txt").read_text().splitlines()
-            if l.startswith("+ ")]
+    return logged
   for phase in ("train", "resume", "resume_eval"):
     train_cmd = pieces("blind", phase)[0]
     assert train_cmd[train_cmd.index("--variant") + 1] == "blind"
@@ -269,10 +269,8 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
     full_cmd = pieces("full", phase)[0]
     assert full_cmd[full_cmd.index(run_flag) + 1] == "runs/g10"
   assert pieces("blind", "resume_eval")[1][4] == "runs/g10_blind"
-  bad = subprocess.run(["bash", script, "train"], cwd=root, capture_output=True, text=True,
-                       env=dict(os.environ, DRY_RUN="1", OUT=str(tmp_path / "bad"),
-                                VARIANT="single_family"))
-  assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr
+  bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
+  assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 
 
 def test_continued_fractions_count_the_rays_each_round_leaves():
@@ -357,7 +355,7 @@ def test_family_batches_time_each_family_alone_beside_the_mix():
 def test_peer_ppo_rates_come_from_the_progress_calls():
   """``peer_ppo.summarize``: each gap between Brax's progress calls gives its
   own rate, the steady figure is the last gap's (the first, and on jax
-  0.10/0.11 the second, hold a compilation), and the with-compile figure
+  0.10 the second, hold a compilation), and the with-compile figure
   counts every step over the whole time; too few calls or bad flags raise
   before the peer is imported."""
   import peer_ppo
