@@ -9,6 +9,13 @@ min, max over iterations 2 on) and over the loop after the first iteration
 (logging and checkpoints included); and episode-weighted tcr, fall and
 success rates of the training episodes over the first and the last
 ``--window`` iterations. Pure reading: no JAX, no device.
+
+A run continued with ``--resume`` has one loop per call, each with its own
+clock and its own compiling first iteration (the line that carries
+``first_iteration_includes_compile_s``). Such a run also gets ``calls``
+(each call's figures as above), and its totals add the calls up:
+``loop_wall_s`` is the sum of the loops' times, and the rates leave out
+every call's first iteration.
 """
 
 from __future__ import annotations
@@ -26,21 +33,47 @@ def _weighted(lines, key):
   return round(sum(l[key] * l["episodes"] for l in with_eps) / n, 4) if n else None
 
 
+def split_calls(lines: Sequence[dict]) -> list:
+  """The metrics lines of each training call, in order: a call starts at a
+  line that reports its compile, or where the loop clock goes back."""
+  calls = []
+  for l in lines:
+    if not calls or "first_iteration_includes_compile_s" in l or l["wall_s"] < calls[-1][-1]["wall_s"]:
+      calls.append([])
+    calls[-1].append(l)
+  return calls
+
+
+def _call_figures(call: Sequence[dict]) -> dict:
+  first, last = call[0], call[-1]
+  out = dict(iterations=[first["iteration"], last["iteration"]], env_steps=last["env_steps"],
+             loop_wall_s=last["wall_s"], first_iteration_wall_s=first["wall_s"],
+             first_iteration_includes_compile_s=first.get("first_iteration_includes_compile_s"))
+  if len(call) > 1:
+    out["steps_per_s_after_first"] = round((last["env_steps"] - first["env_steps"])
+                                           / (last["wall_s"] - first["wall_s"]), 1)
+  return out
+
+
 def summarize(lines: Sequence[dict], window: int = 30) -> dict:
   if not lines:
     raise ValueError("lines=[] is invalid: accepted is a metrics.jsonl with at least one line")
   if not (isinstance(window, int) and window >= 1):
     raise ValueError(f"window={window!r} is invalid: accepted range is [1, inf)")
+  calls = split_calls(lines)
   first, last = lines[0], lines[-1]
-  rates = [l["steps_per_s"] for l in lines[1:]]
-  out = dict(iterations=last["iteration"], env_steps=last["env_steps"], loop_wall_s=last["wall_s"],
+  rates = [l["steps_per_s"] for c in calls for l in c[1:]]
+  out = dict(iterations=last["iteration"], env_steps=last["env_steps"],
+             loop_wall_s=round(sum(c[-1]["wall_s"] for c in calls), 2),
              first_iteration_wall_s=first["wall_s"],
              first_iteration_includes_compile_s=first.get("first_iteration_includes_compile_s"))
   if rates:
+    steps = sum(c[-1]["env_steps"] - c[0]["env_steps"] for c in calls)
+    wall = sum(c[-1]["wall_s"] - c[0]["wall_s"] for c in calls)
     out.update(steps_per_s_median=round(statistics.median(rates), 1), steps_per_s_min=min(rates),
-               steps_per_s_max=max(rates),
-               steps_per_s_after_first=round((last["env_steps"] - first["env_steps"])
-                                             / (last["wall_s"] - first["wall_s"]), 1))
+               steps_per_s_max=max(rates), steps_per_s_after_first=round(steps / wall, 1))
+  if len(calls) > 1:
+    out["calls"] = [_call_figures(c) for c in calls]
   for name, part in (("first", lines[:window]), ("last", lines[-window:])):
     out[f"{name}_{window}"] = {k: _weighted(part, f"episode/{k}") for k in ("tcr", "fall", "success")}
     out[f"{name}_{window}"]["episodes"] = sum(l.get("episodes") or 0 for l in part)

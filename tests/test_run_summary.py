@@ -8,6 +8,7 @@ from experiments import run_summary
 
 GPU_RUN = os.path.join(os.path.dirname(os.path.dirname(__file__)),
                        "experiments", "results", "gpu_fast_2026-12-14")
+RESUMED_GPU_RUN = os.path.join(os.path.dirname(GPU_RUN), "gpu_fast_2026-12-20_0a2ce1f")
 
 
 def _line(it, steps, wall, sps, eps=0.0, tcr=None, fall=None, success=None):
@@ -34,6 +35,37 @@ def test_committed_gpu_run_gives_the_quoted_figures():
   assert s["first_30"]["tcr"] == pytest.approx(0.039, abs=6e-4)
   assert s["last_30"]["tcr"] == pytest.approx(0.238, abs=6e-4)
   assert s["last_30"]["fall"] == pytest.approx(0.69, abs=6e-3)
+
+
+def test_a_resumed_run_adds_up_its_calls():
+  # call 1: iterations 1-3; call 2 (--resume) restarts the loop clock at 4
+  lines = [_line(1, 100, 10.0, 1.0), _line(2, 200, 11.0, 100.0), _line(3, 300, 12.0, 100.0),
+           _line(4, 400, 2.0, 2.0), _line(5, 500, 2.5, 200.0)]
+  lines[0]["first_iteration_includes_compile_s"] = 20.0
+  lines[3]["first_iteration_includes_compile_s"] = 5.0
+  s = run_summary.summarize(lines, window=2)
+  assert [c["iterations"] for c in s["calls"]] == [[1, 3], [4, 5]]
+  assert s["loop_wall_s"] == pytest.approx(14.5)
+  # the compiling first iteration of each call is left out of the rates
+  assert (s["steps_per_s_min"], s["steps_per_s_max"]) == (100.0, 200.0)
+  assert s["steps_per_s_after_first"] == pytest.approx(300 / 2.5)
+  assert [c["first_iteration_includes_compile_s"] for c in s["calls"]] == [20.0, 5.0]
+  assert s["calls"][1]["steps_per_s_after_first"] == pytest.approx(200.0)
+  # without the compile field, the clock going back still marks the call
+  for l in lines:
+    l.pop("first_iteration_includes_compile_s", None)
+  assert [len(c) for c in run_summary.split_calls(lines)] == [3, 2]
+  assert "calls" not in run_summary.summarize(lines[:3])
+
+
+def test_committed_resumed_gpu_run_gives_the_quoted_figures():
+  s = run_summary.main([RESUMED_GPU_RUN])
+  assert (s["iterations"], s["env_steps"]) == (1708, 139_919_360)
+  assert [c["iterations"] for c in s["calls"]] == [[1, 897], [898, 1708]]
+  assert s["loop_wall_s"] == pytest.approx(600.33)
+  assert round(s["steps_per_s_median"]) == 308_899
+  assert round(s["steps_per_s_after_first"]) == 270_336
+  assert s["last_30"]["tcr"] == pytest.approx(0.499, abs=6e-4)
 
 
 def test_bad_input_raises():
