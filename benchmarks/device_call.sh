@@ -10,7 +10,8 @@
 #   bash benchmarks/device_call.sh eval     # issue 7: >= 1000 episodes at 1 kHz
 #   bash benchmarks/device_call.sh resume_eval  # issue 7: a shorter resume, then eval, one call
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
-#   bash benchmarks/device_call.sh ppo      # issue 7: training env steps/s beside Playground's PPO
+#   bash benchmarks/device_call.sh ppo      # issue 7: Playground's PPO, timed per progress call
+#   bash benchmarks/device_call.sh ours     # issue 7: our training env steps/s at the GPU preset
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
@@ -24,8 +25,8 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|sweep|train|resume|eval|resume_eval|lidar|ppo) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar|ppo" >&2
+  bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours" >&2
      exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
@@ -97,13 +98,15 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   pack_run
 elif [ "$phase" = resume_eval ]; then
   # Issue 7 when the session's device time holds only two calls: the
-  # resume on the warm machine for 4 minutes of loop, then the same
-  # evaluation as `eval`. Its paper-physics env compiles in this call; how
-  # long that takes on a GPU is unmeasured, so 245 s may prove short.
-  run timeout 340 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
-    --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 4 > "$OUT/train.log" 2>&1
+  # resume on the warm machine, then the same evaluation as `eval`. On
+  # 2026-12-20 (H200, 0a2ce1f) a 4-minute resume took 336 s in all (96 s
+  # of start-up and reload) and the evaluation's first run 231.5 s of
+  # measuring (its paper-physics env compiled cold) in a piece that ran
+  # past 245 s; so 3.25 minutes of loop and 270 s for the evaluation.
+  run timeout 310 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
+    --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 3.25 > "$OUT/train.log" 2>&1
   pack_run
-  run timeout 245 python experiments/physics_transfer.py "$rundir" --physics paper \
+  run timeout 270 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = eval ]; then
   # Issue 7's evaluation at the paper's 1 kHz: 84 episodes x 12 families
@@ -112,19 +115,22 @@ elif [ "$phase" = eval ]; then
   run timeout 570 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = ppo ]; then
-  # Issue 7: PPO training throughput, learning included, at the GPU preset
-  # (1 kHz x 10, 4096 envs; compile excluded), then Playground's own Go1
-  # rough-terrain PPO recipe (8192 envs) in the same call; both print as
-  # they go. Cold on 2026-12-14 (H100) our first iteration came 278 s in;
-  # the peer's first evaluation came 96 s in (FACTS.md).
-  # The peer's second epoch compiles again (peer_ppo.summarize), so 4
-  # evaluations leave one clean gap. Neither has been timed cold on a GPU
-  # at this revision (our compile shrank on CPU since, 71fd808): if a piece
-  # runs past its timeout, its log still shows how far it got.
-  run timeout 295 python benchmarks/gpu_train.py --iterations 20 \
-    --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
-  run timeout 270 python benchmarks/peer_ppo.py --peers .peers --steps 16000000 --evals 4 \
+  # Issue 7: Playground's own Go1 rough-terrain PPO recipe (8192 envs),
+  # alone in its call. On 2026-12-20 (H200, cold) its first evaluation came
+  # 117.9 s in and the second 227.3 s in (5.4M steps later): with ours
+  # beside it the call had no time left for a clean gap. Its second epoch
+  # compiled again on CPU (peer_ppo.summarize), so 6 evaluations leave
+  # three clean gaps. Ours on the same machine: `train`'s metrics (the
+  # fast physics) and the `ours` phase (the GPU preset's own 1 kHz).
+  run timeout 560 python benchmarks/peer_ppo.py --peers .peers --steps 16000000 --evals 6 \
     --json "$OUT/peer_ppo.json" > "$OUT/peer_ppo.log" 2>&1
+elif [ "$phase" = ours ]; then
+  # Issue 7: our PPO training throughput, learning included, at the GPU
+  # preset (1 kHz x 10, 4096 envs; compile excluded), printing as it goes.
+  # Cold on 2026-12-14 (H100) the training CLI's first iteration ended
+  # 278 s after its reset began; 20 timed iterations add about 30 s.
+  run timeout 560 python benchmarks/gpu_train.py --iterations 20 \
+    --json "$OUT/gpu_train.json" > "$OUT/gpu_train.log" 2>&1
 elif [ "$phase" = lidar ]; then
   # Issue 5: what a single-family batch (the sequential schedule's phases,
   # the single_family ablation) costs the cast beside the mixed pool, at the

@@ -212,7 +212,7 @@ def _dry_run(phase, out, **env):
 
 
 @pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "resume_eval",
-                                   "lidar", "ppo"])
+                                   "lidar", "ppo", "ours"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
   """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
   ``timeout``, the timeouts sum to what one 10-minute device command holds
@@ -245,9 +245,11 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
     with pytest.raises(_Parsed) as parsed:
       mains[program](argv)
     if program == "mjx_loco.train":
-      # the task pool's reset runs before the --minutes budget starts: 84 s
-      # for the GPU preset on an H100 (experiments/results/gpu_fast_2026-12-14)
-      assert parsed.value.args[0].minutes * 60 + 90 <= int(cmd[1])
+      # start-up and the task pool's reset run before the --minutes budget
+      # starts: 84 s for the GPU preset on a cold H100
+      # (experiments/results/gpu_fast_2026-12-14), 96 s for a resume on a
+      # warm H200 (experiments/results/gpu_fast_2026-12-20_0a2ce1f)
+      assert parsed.value.args[0].minutes * 60 + 100 <= int(cmd[1])
   assert total <= 590, (phase, total)
   usage = subprocess.run(["bash", DEVICE_CALL, "nope"], cwd=ROOT, capture_output=True, text=True)
   assert usage.returncode == 2 and "usage" in usage.stderr
