@@ -115,6 +115,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                      "is [1, inf)")
   jax_cache.enable_from_env()
   from experiments import tables
+  from mjx_loco import env as nav_env
   rows = measure(physics, args.run_dir, args.preset, args.envs_per_family, args.max_steps,
                  not args.no_baseline)
   for name, row in rows.items():
@@ -132,6 +133,10 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
         print("   " + who + ": " + ", ".join(
             f"{g} {row[who][g]['tcr_mean']:.2f}/{row[who][g]['fall_rate']:.2f}" for g in groups)
             + "  (tcr/fall rate per family)", flush=True)
+      if who in row:
+        a = row[who]["all"]
+        print(f"   {who} falls by test (not exclusive): " + ", ".join(
+            f"{c} {a[f'fall_{c}_rate']:.3f}" for c in nav_env.FALL_CAUSES), flush=True)
   report = {"run_dir": args.run_dir, "preset": args.preset, "rows": rows,
             "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
                       "command": list(sys.argv), "argv": list(argv or sys.argv[1:]),

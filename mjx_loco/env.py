@@ -86,7 +86,10 @@ METRICS
 ``state.metrics`` holds per-step reward terms (``reward_*``) and episode
 quantities that are non-zero only on an episode's final step (``tcr``,
 ``success``, ``fall``, ``out_of_bounds``, ``timeout``, ``nonfinite``,
-``family``, ``difficulty``, ``mean_abs_action_change``, ``final_goal_distance``),
+``family``, ``difficulty``, ``mean_abs_action_change``, ``final_goal_distance``,
+and per fall test ``fall_trunk``, ``fall_tilt``, ``fall_height``, ``fall_shin``,
+``fall_obstacle``: which tests fired on a fall's final step, several at once
+possibly, 0 for an episode that did not end in a fall),
 so an episode's SUM of a metric is its value. ``BatchEpisodeWrapper`` keeps
 those sums (plus ``sum_reward`` and ``length``) in ``info['episode_metrics']``
 and sets ``info['episode_done']``, exactly Brax's EpisodeWrapper contract:
@@ -186,6 +189,7 @@ single-env ``step``) the cond becomes a select and the cast runs every step
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, Callable, NamedTuple, Optional
 
@@ -209,9 +213,14 @@ PRIVILEGED_KEY = "privileged"
 NORMALIZED_OBS_KEYS = ("proprio", "target", PRIVILEGED_KEY)
 RAW_OBS_KEYS = ("lidar",)
 
+# The fall tests (``NavEnv._terminal_flags``): what a fall episode's
+# ``fall_<cause>`` metrics tell apart. Not exclusive: a trunk that tips over
+# may fire the tilt, height and trunk tests on the same step.
+FALL_CAUSES = ("trunk", "tilt", "height", "shin", "obstacle")
 # Episode quantities emitted on the final step only (an episode's sum = value).
 EPISODE_METRICS = ("tcr", "success", "fall", "out_of_bounds", "timeout", "nonfinite",
-                   "family", "difficulty", "mean_abs_action_change", "final_goal_distance")
+                   "family", "difficulty", "mean_abs_action_change",
+                   "final_goal_distance") + tuple(f"fall_{c}" for c in FALL_CAUSES)
 REWARD_TERMS = ("progress", "success", "fall", "alive", "action_rate", "orientation", "torque")
 
 _FOOT_RADIUS = 0.0265  # toe sphere (models/laikago.xml, class "foot")
@@ -972,22 +981,26 @@ class NavEnv(Env):
     return jax.tree_util.tree_map(lambda x: jnp.where(finite, jnp.nan_to_num(x), 0.0), obs)
 
   def _terminal_flags(self, data, hfield, task):
+    """(fall, success, out, causes): ``causes`` maps each of FALL_CAUSES to
+    its test's verdict (False where the test is off); fall is their OR."""
     cfg = self.config
     grid = cfg.grid
     H = self._heights(hfield)
     base = data.qpos[:3]
     _, _, _, up_z = _rpy(data.qpos[3:7])
     ground = heightfield.height_at(grid, H, base[0], base[1])
-    fall = robot.trunk_ground_clearance(grid, H, data) < cfg.fall_trunk_clearance
-    fall |= up_z < math.cos(math.radians(cfg.fall_max_tilt_deg))
-    fall |= (base[2] - ground) < cfg.fall_min_height
-    if cfg.shin_fall:
-      fall |= robot.shin_ground_clearance(grid, H, data) < 0.0
-    if task.obstacles is not None:
-      fall |= self.obstacle_contact(data, task.obstacles)
+    no = jnp.zeros((), bool)
+    causes = {
+        "trunk": robot.trunk_ground_clearance(grid, H, data) < cfg.fall_trunk_clearance,
+        "tilt": up_z < math.cos(math.radians(cfg.fall_max_tilt_deg)),
+        "height": (base[2] - ground) < cfg.fall_min_height,
+        "shin": robot.shin_ground_clearance(grid, H, data) < 0.0 if cfg.shin_fall else no,
+        "obstacle": (self.obstacle_contact(data, task.obstacles)
+                     if task.obstacles is not None else no)}
+    fall = functools.reduce(jnp.logical_or, causes.values())
     success = terrain.reached_target(cfg.terrain, task, base)
     out = terrain.outside_usable_area(cfg.terrain, base[:2])
-    return fall, success, out
+    return fall, success, out, causes
 
   def foot_heights(self, state: State) -> jax.Array:
     """Toe bottoms above the terrain under them, (num_envs, 4) (FR, FL, RR, RL)."""
@@ -1053,7 +1066,7 @@ class NavEnv(Env):
 
     g_d, _ = jax.vmap(self._goal)(data, task)
     g_d = jnp.where(finite, g_d, info["prev_goal_dist"])
-    fall, success, out = jax.vmap(self._terminal_flags)(data, hfield, task)
+    fall, success, out, causes = jax.vmap(self._terminal_flags)(data, hfield, task)
     # Exclusive causes, most specific first: a blown-up state says nothing.
     nonfinite = ~finite
     success = success & finite
@@ -1095,6 +1108,7 @@ class NavEnv(Env):
                    family=f * task.family, difficulty=f * task.difficulty,
                    mean_abs_action_change=f * action_change / steps,
                    final_goal_distance=f * g_d)
+    metrics.update({f"fall_{c}": f * (fall & causes[c]) for c in FALL_CAUSES})
 
     lidar_obs = lidar.observation(cfg.lidar, lidar_state)
     obs = jax.vmap(self._observation)(data, hfield, task, lidar_obs, action, tg_obs, finite)

@@ -46,7 +46,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import robot, terrain
-from mjx_loco.env import EPISODE_METRICS, NavEnv, longest_time_limit, wrap_for_training
+from mjx_loco.env import (EPISODE_METRICS, FALL_CAUSES, NavEnv, longest_time_limit,
+                          wrap_for_training)
 
 Policy = Callable[..., jax.Array]
 
@@ -217,9 +218,11 @@ def completed_episodes(result: RolloutResult) -> dict:
 # Evaluation
 
 
+# fall_<cause>_rate: the share of episodes that ended in a fall with that
+# test firing (env.FALL_CAUSES; not exclusive, so they may sum past fall_rate).
 TABLE_COLUMNS = ("n", "tcr_mean", "tcr_std", "success_mean", "success_std", "fall_rate",
                  "timeout_rate", "out_of_bounds_rate", "nonfinite", "length_mean",
-                 "mean_abs_action_change")
+                 "mean_abs_action_change") + tuple(f"fall_{c}_rate" for c in FALL_CAUSES)
 
 
 @dataclasses.dataclass
@@ -250,7 +253,8 @@ def _table(episodes: dict, labels: np.ndarray) -> dict:
                 fall_rate=float(e["fall"].mean()), timeout_rate=float(e["timeout"].mean()),
                 out_of_bounds_rate=float(e["out_of_bounds"].mean()),
                 nonfinite=int(e["nonfinite"].sum()), length_mean=float(e["length"].mean()),
-                mean_abs_action_change=float(e["mean_abs_action_change"].mean()))
+                mean_abs_action_change=float(e["mean_abs_action_change"].mean()),
+                **{f"fall_{c}_rate": float(e[f"fall_{c}"].mean()) for c in FALL_CAUSES})
   table = {}
   for group in dict.fromkeys(labels.tolist()):
     table[group] = row(labels == group)

@@ -254,6 +254,11 @@ def test_fall_success_timeout_border(nav, started, step_fn, stand):
   m = {k: np.asarray(v) for k, v in out.metrics.items()}
   np.testing.assert_array_equal(np.asarray(out.done), [1, 1, 1, 1])
   np.testing.assert_array_equal(m["fall"], [1, 0, 0, 0])
+  # which fall tests fired: 12 cm is below fall_min_height, the trunk is level
+  assert m["fall_height"][0] == 1 and m["fall_tilt"][0] == 0
+  causes = np.stack([m[f"fall_{c}"] for c in E.FALL_CAUSES])
+  np.testing.assert_array_equal(causes.max(axis=0), m["fall"])   # fall = any test
+  assert not causes[:, 1:].any()                                  # no fall, no cause
   np.testing.assert_array_equal(m["success"], [0, 1, 0, 0])
   np.testing.assert_array_equal(m["timeout"], [0, 0, 1, 0])
   np.testing.assert_array_equal(m["out_of_bounds"], [0, 0, 0, 1])
@@ -263,7 +268,7 @@ def test_fall_success_timeout_border(nav, started, step_fn, stand):
   em = {k: np.asarray(v) for k, v in out.info["episode_metrics"].items()}
   np.testing.assert_array_equal(np.asarray(out.info["episode_done"]), [1, 1, 1, 1])
   np.testing.assert_array_equal(em["length"], [1, 1, 1, 1])
-  for k in ("fall", "success", "timeout", "out_of_bounds", "tcr"):
+  for k in ("fall", "success", "timeout", "out_of_bounds", "tcr", "fall_height"):
     np.testing.assert_array_equal(em[k], m[k], err_msg=k)
   # Everyone restarted: steps restart on the next step, new episode running.
   again = step_fn(out, stand)

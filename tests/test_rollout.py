@@ -112,6 +112,9 @@ def test_evaluate_one_episode_per_env(evaluations):
     assert (res.episodes["length"] >= 1).all() and (res.episodes["length"] <= 60).all()
     for row in res.table.values():
       assert set(R.TABLE_COLUMNS) <= set(row)
+      # each fall test's rate counts fall episodes only; every fall has a test
+      causes = [row[f"fall_{c}_rate"] for c in E.FALL_CAUSES]
+      assert max(causes) <= row["fall_rate"] <= sum(causes) + 1e-9
   stand = out["stand"]
   # Standing still: every episode is cut by the cap, nothing is achieved.
   np.testing.assert_array_equal(stand.episodes["timeout"], 1.0)
