@@ -9,6 +9,16 @@ its state and inputs: the next physics step recomputes the rest), and a
 JSON-able ``meta`` dict (config, iteration, device count). ``latest_step``
 finds the newest complete one.
 
+Leaves are stored by position, so a checkpoint fits only the tree layout it
+was written from. Each one also records that layout (every leaf's path,
+shape and dtype, under ``_layout`` in the stored meta; ``load`` and
+``load_meta`` return the caller's meta without it), and ``load`` refuses a
+tree of another layout with a ValueError naming the first difference: a
+checkpoint written by code whose state has other fields (an added metric,
+say) would otherwise fail deep in orbax, or restore leaves of equal shape
+into the wrong fields. Checkpoints written before the layout was recorded
+load unchecked.
+
 Several processes (``jax.distributed``, one per host) each hold their own
 environments, so each writes its own directory (``process_dir``). Process 0
 writes orbax checkpoints as a single process does; orbax writes host (numpy)
@@ -28,6 +38,7 @@ import orbax.checkpoint as ocp
 
 
 _KEEP = 3
+_LAYOUT = "_layout"
 
 
 def process_dir(directory: str) -> str:
@@ -97,9 +108,33 @@ def _flat(tree: Any) -> dict:
   return {f"{i:05d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
 
 
+def layout(tree: Any) -> list:
+  """Every leaf of ``tree`` as 'path shape dtype', in the stored order."""
+  leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+  return [f"{jax.tree_util.keystr(path)} {tuple(np.shape(x))} "
+          f"{getattr(x, 'dtype', np.asarray(x).dtype)}" for path, x in leaves]
+
+
+def _check_layout(directory: str, stored: Optional[list], like: Any) -> None:
+  if stored is None:   # written before layouts were recorded
+    return
+  wanted = layout(like)
+  if stored == wanted:
+    return
+  first = next((i for i, (a, b) in enumerate(zip(stored, wanted)) if a != b),
+               min(len(stored), len(wanted)))
+  have = stored[first] if first < len(stored) else "(none)"
+  want = wanted[first] if first < len(wanted) else "(none)"
+  raise ValueError(
+      f"directory={directory!r} is invalid: its checkpoint holds {len(stored)} leaves of "
+      f"another layout than the {len(wanted)} asked for (accepted: a checkpoint written by "
+      f"code with the same state fields); leaf {first}: stored {have!r}, asked {want!r}")
+
+
 def save(directory: str, step: int, tree: Any, meta: dict) -> None:
   """Write ``tree`` (arrays) and ``meta`` (JSON) as checkpoint ``step``; waits for the write."""
   host_tree = _flat(tree)
+  meta = dict(meta, **{_LAYOUT: layout(tree)})
   if _own_files():
     return _npz_save(directory, step, host_tree, meta)
   with _manager(directory) as mgr:
@@ -119,6 +154,11 @@ def latest_step(directory: str) -> Optional[int]:
 
 
 def load_meta(directory: str, step: Optional[int] = None) -> dict:
+  """The meta dict saved with ``step`` (default: latest)."""
+  return {k: v for k, v in _load_meta(directory, step).items() if k != _LAYOUT}
+
+
+def _load_meta(directory: str, step: Optional[int] = None) -> dict:
   if _own_files():
     with open(os.path.join(directory, str(_npz_step(directory, step)), "meta.json")) as f:
       return json.load(f)
@@ -130,7 +170,9 @@ def load_meta(directory: str, step: Optional[int] = None) -> dict:
 
 
 def load(directory: str, like: Any, step: Optional[int] = None) -> tuple[Any, dict]:
-  """Restore the pytree (shaped like ``like``) and meta of ``step`` (default: latest)."""
+  """Restore the pytree (shaped like ``like``) and meta of ``step`` (default:
+  latest). ValueError if the checkpoint was written from another layout."""
+  _check_layout(directory, _load_meta(directory, step).get(_LAYOUT), like)
   if _own_files():
     step = _npz_step(directory, step)
     with np.load(os.path.join(directory, str(step), "state.npz")) as z:
@@ -145,7 +187,8 @@ def load(directory: str, like: Any, step: Optional[int] = None) -> tuple[Any, di
                                                       meta=ocp.args.JsonRestore()))
   leaves, treedef = jax.tree_util.tree_flatten(like)
   restored = [out["state"].get(f"{i:05d}", np.asarray(x)) for i, x in enumerate(leaves)]
-  return jax.tree_util.tree_unflatten(treedef, restored), out["meta"]
+  meta = {k: v for k, v in out["meta"].items() if k != _LAYOUT}
+  return jax.tree_util.tree_unflatten(treedef, restored), meta
 
 
 def config_fingerprint(config: dict) -> str:

@@ -26,6 +26,31 @@ def test_round_trip_keeps_the_last_three(tmp_path):
   assert checkpoint.process_dir(d) == d   # one process: the directory itself
 
 
+def test_a_tree_of_another_layout_is_refused(tmp_path):
+  """Leaves are stored by position: loading into a tree with an added field
+  (or a renamed one of the same shape) raises a ValueError naming the first
+  differing leaf, instead of failing inside orbax or misplacing leaves."""
+  import pytest
+  d = str(tmp_path / "ck")
+  tree = {"metrics": {"fall": np.zeros(4, np.float32), "tcr": np.ones(4, np.float32)}}
+  checkpoint.save(d, 1, tree, {"step": 1})
+  added = {"metrics": dict(tree["metrics"], fall_shin=np.zeros(4, np.float32))}
+  with pytest.raises(ValueError, match=r"holds 2 leaves of another layout than the 3.*"
+                                       r"leaf 1: stored \"\['metrics'\]\['tcr'\] \(4,\) float32"):
+    checkpoint.load(d, added)
+  renamed = {"metrics": {"fall": tree["metrics"]["fall"], "tcr_new": tree["metrics"]["tcr"]}}
+  with pytest.raises(ValueError, match="tcr_new"):
+    checkpoint.load(d, renamed)
+  with pytest.raises(ValueError, match=r"\(3,\)"):   # same fields, another shape
+    checkpoint.load(d, {"metrics": {"fall": np.zeros(4, np.float32),
+                                    "tcr": np.zeros(3, np.float32)}})
+  restored, meta = checkpoint.load(d, tree)   # its own layout loads, and meta is the caller's
+  np.testing.assert_array_equal(restored["metrics"]["tcr"], 1.0)
+  assert meta == {"step": 1}
+  # a checkpoint from before layouts were recorded loads unchecked
+  checkpoint._check_layout(d, None, added)
+
+
 PROCESS = r"""
 import json, os, sys
 import jax
