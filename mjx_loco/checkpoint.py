@@ -10,8 +10,8 @@ JSON-able ``meta`` dict (config, iteration, device count). ``latest_step``
 finds the newest complete one.
 
 Leaves are stored by position, so a checkpoint fits only the tree layout it
-was written from. Each one also records that layout (every leaf's path,
-shape and dtype, under ``_layout`` in the stored meta; ``load`` and
+was written from. Each one also records that layout (every leaf's path
+and shape, under ``_layout`` in the stored meta; ``load`` and
 ``load_meta`` return the caller's meta without it), and ``load`` refuses a
 tree of another layout with a ValueError naming the first difference: a
 checkpoint written by code whose state has other fields (an added metric,
@@ -109,10 +109,11 @@ def _flat(tree: Any) -> dict:
 
 
 def layout(tree: Any) -> list:
-  """Every leaf of ``tree`` as 'path shape dtype', in the stored order."""
+  """Every leaf of ``tree`` as 'path shape', in the stored order. Not the
+  dtype: templates hold Python scalars (float64 to numpy) where the saved
+  tree held float32 arrays, and the restore casts to the template anyway."""
   leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
-  return [f"{jax.tree_util.keystr(path)} {tuple(np.shape(x))} "
-          f"{getattr(x, 'dtype', np.asarray(x).dtype)}" for path, x in leaves]
+  return [f"{jax.tree_util.keystr(path)} {tuple(np.shape(x))}" for path, x in leaves]
 
 
 def _check_layout(directory: str, stored: Optional[list], like: Any) -> None:

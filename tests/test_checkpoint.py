@@ -36,7 +36,7 @@ def test_a_tree_of_another_layout_is_refused(tmp_path):
   checkpoint.save(d, 1, tree, {"step": 1})
   added = {"metrics": dict(tree["metrics"], fall_shin=np.zeros(4, np.float32))}
   with pytest.raises(ValueError, match=r"holds 2 leaves of another layout than the 3.*"
-                                       r"leaf 1: stored \"\['metrics'\]\['tcr'\] \(4,\) float32"):
+                                       r"leaf 1: stored \"\['metrics'\]\['tcr'\] \(4,\)\""):
     checkpoint.load(d, added)
   renamed = {"metrics": {"fall": tree["metrics"]["fall"], "tcr_new": tree["metrics"]["tcr"]}}
   with pytest.raises(ValueError, match="tcr_new"):
@@ -44,7 +44,11 @@ def test_a_tree_of_another_layout_is_refused(tmp_path):
   with pytest.raises(ValueError, match=r"\(3,\)"):   # same fields, another shape
     checkpoint.load(d, {"metrics": {"fall": np.zeros(4, np.float32),
                                     "tcr": np.zeros(3, np.float32)}})
-  restored, meta = checkpoint.load(d, tree)   # its own layout loads, and meta is the caller's
+  # its own layout loads (a Python scalar where an array of the same shape
+  # was saved is the same layout), and meta is the caller's
+  checkpoint.save(d, 2, dict(tree, eps=np.float32(1e-6)), {"step": 1})
+  tree = dict(tree, eps=1e-6)
+  restored, meta = checkpoint.load(d, tree)
   np.testing.assert_array_equal(restored["metrics"]["tcr"], 1.0)
   assert meta == {"step": 1}
   # a checkpoint from before layouts were recorded loads unchecked
