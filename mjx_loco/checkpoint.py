@@ -156,40 +156,53 @@ def latest_step(directory: str) -> Optional[int]:
 
 def load_meta(directory: str, step: Optional[int] = None) -> dict:
   """The meta dict saved with ``step`` (default: latest)."""
-  return {k: v for k, v in _load_meta(directory, step).items() if k != _LAYOUT}
-
-
-def _load_meta(directory: str, step: Optional[int] = None) -> dict:
   if _own_files():
-    with open(os.path.join(directory, str(_npz_step(directory, step)), "meta.json")) as f:
-      return json.load(f)
+    return _caller_meta(_npz_meta(directory, _npz_step(directory, step)))
   with _manager(directory) as mgr:
-    step = mgr.latest_step() if step is None else step
-    if step is None:
-      raise FileNotFoundError(f"no checkpoint in {directory}")
-    return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    return _caller_meta(_orbax_meta(mgr, _orbax_step(mgr, directory, step)))
+
+
+def _caller_meta(stored: dict) -> dict:
+  return {k: v for k, v in stored.items() if k != _LAYOUT}
+
+
+def _npz_meta(directory: str, step: int) -> dict:
+  with open(os.path.join(directory, str(step), "meta.json")) as f:
+    return json.load(f)
+
+
+def _orbax_step(mgr: ocp.CheckpointManager, directory: str, step: Optional[int]) -> int:
+  step = mgr.latest_step() if step is None else step
+  if step is None:
+    raise FileNotFoundError(f"no checkpoint in {directory}")
+  return step
+
+
+def _orbax_meta(mgr: ocp.CheckpointManager, step: int) -> dict:
+  return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
 
 
 def load(directory: str, like: Any, step: Optional[int] = None) -> tuple[Any, dict]:
   """Restore the pytree (shaped like ``like``) and meta of ``step`` (default:
-  latest). ValueError if the checkpoint was written from another layout."""
-  _check_layout(directory, _load_meta(directory, step).get(_LAYOUT), like)
+  latest). ValueError if the checkpoint was written from another layout;
+  the meta is read first, and the arrays only once the layout fits."""
   if _own_files():
     step = _npz_step(directory, step)
+    meta = _npz_meta(directory, step)
+    _check_layout(directory, meta.get(_LAYOUT), like)
     with np.load(os.path.join(directory, str(step), "state.npz")) as z:
-      out = {"state": {k: z[k] for k in z.files}, "meta": load_meta(directory, step)}
+      state = {k: z[k] for k in z.files}
   else:
     with _manager(directory) as mgr:
-      step = mgr.latest_step() if step is None else step
-      if step is None:
-        raise FileNotFoundError(f"no checkpoint in {directory}")
+      step = _orbax_step(mgr, directory, step)
+      meta = _orbax_meta(mgr, step)
+      _check_layout(directory, meta.get(_LAYOUT), like)
       abstract = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _flat(like).items()}
-      out = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                      meta=ocp.args.JsonRestore()))
+      state = mgr.restore(step, args=ocp.args.Composite(
+          state=ocp.args.StandardRestore(abstract)))["state"]
   leaves, treedef = jax.tree_util.tree_flatten(like)
-  restored = [out["state"].get(f"{i:05d}", np.asarray(x)) for i, x in enumerate(leaves)]
-  meta = {k: v for k, v in out["meta"].items() if k != _LAYOUT}
-  return jax.tree_util.tree_unflatten(treedef, restored), meta
+  restored = [state.get(f"{i:05d}", np.asarray(x)) for i, x in enumerate(leaves)]
+  return jax.tree_util.tree_unflatten(treedef, restored), _caller_meta(meta)
 
 
 def config_fingerprint(config: dict) -> str:

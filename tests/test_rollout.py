@@ -122,6 +122,25 @@ def test_evaluate_one_episode_per_env(evaluations):
   assert stand.table["all"]["tcr_mean"] < 0.05
 
 
+def test_table_gives_each_fall_tests_rate_per_group():
+  # 4 episodes: a shin fall, a tilt+trunk fall, a success, a timeout; the
+  # evaluations above hardly fall in 60 steps, so the rates are checked here
+  n = 4
+  eps = {k: np.zeros(n, np.float32) for k in E.EPISODE_METRICS + ("length",)}
+  eps["fall"][:] = [1, 1, 0, 0]
+  eps["fall_shin"][:] = [1, 0, 0, 0]
+  eps["fall_tilt"][:] = [0, 1, 0, 0]
+  eps["fall_trunk"][:] = [0, 1, 0, 0]
+  eps["success"][:] = [0, 0, 1, 0]
+  eps["timeout"][:] = [0, 0, 0, 1]
+  table = R._table(eps, np.array(["a", "a", "b", "b"]))
+  assert table["a"]["fall_rate"] == 1.0 and table["b"]["fall_rate"] == 0.0
+  assert (table["a"]["fall_shin_rate"], table["a"]["fall_tilt_rate"]) == (0.5, 0.5)
+  assert table["a"]["fall_trunk_rate"] == 0.5 and table["a"]["fall_height_rate"] == 0.0
+  assert table["all"]["fall_shin_rate"] == 0.25 and table["all"]["fall_tilt_rate"] == 0.25
+  assert all(table["b"][f"fall_{c}_rate"] == 0.0 for c in E.FALL_CAUSES)
+
+
 def test_evaluate_is_reproducible_and_policy_dependent(evaluations):
   out, _ = evaluations
   for k in out["stand"].episodes:
