@@ -20,6 +20,8 @@ seed 0): how the physics rate changes the gait the policies start from, on
 every family.
 
 Writes ``--out`` (JSON: per physics the policy's and the TG's table rows,
+the same episodes grouped by the target's bearing from the start heading
+(``<who>_by_bearing``: ahead, side, behind; ``rollout.BEARING_BINS``),
 plus a stamp: revision, device, command, date) and prints a summary.
 """
 
@@ -68,13 +70,14 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
     row = {"physics": dataclasses.asdict(phys), "own": own}
     t0 = time.perf_counter()
     if run is not None:
-      row["policy"] = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
-                                       deterministic=True, max_steps=max_steps,
-                                       verbose=False).table
+      res = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
+                             deterministic=True, max_steps=max_steps, verbose=False)
+      row["policy"], row["policy_by_bearing"] = res.table, res.by_bearing()
     if baseline or run is None:
       tg, tg_params = rollout.open_loop_policy(env)
-      row["open_loop_tg"] = rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
-                                             max_steps=max_steps, verbose=False).table
+      res = rollout.evaluate(env, tg, tg_params, key, envs_per_family=n,
+                             max_steps=max_steps, verbose=False)
+      row["open_loop_tg"], row["open_loop_tg_by_bearing"] = res.table, res.by_bearing()
     # compile included: what a device command must budget for this row
     row["wall_s"] = round(time.perf_counter() - t0, 1)
     out[name] = row
@@ -137,6 +140,11 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
         a = row[who]["all"]
         print(f"   {who} falls by test (not exclusive): " + ", ".join(
             f"{c} {a[f'fall_{c}_rate']:.3f}" for c in nav_env.FALL_CAUSES), flush=True)
+        by = row[who + "_by_bearing"]
+        print(f"   {who} by target bearing (|bearing| bins of 60 deg): " + ", ".join(
+            f"{g} tcr {by[g]['tcr_mean']:.2f} success {by[g]['success_mean']:.2f} "
+            f"fall {by[g]['fall_rate']:.2f} (n {by[g]['n']})" for g in by if g != "all"),
+            flush=True)
   report = {"run_dir": args.run_dir, "preset": args.preset, "rows": rows,
             "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
                       "command": list(sys.argv), "argv": list(argv or sys.argv[1:]),

@@ -39,6 +39,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import inspect
+import math
 from typing import Any, Callable, NamedTuple, Optional, Sequence
 
 import jax
@@ -225,6 +226,22 @@ TABLE_COLUMNS = ("n", "tcr_mean", "tcr_std", "success_mean", "success_std", "fal
                  "mean_abs_action_change") + tuple(f"fall_{c}_rate" for c in FALL_CAUSES)
 
 
+# |bearing| of the target from the start heading, in bins of 60 degrees:
+# ahead means walk on, side a quarter turn, behind a half turn.
+BEARING_BINS = (("ahead", 0.0, math.pi / 3), ("side", math.pi / 3, 2 * math.pi / 3),
+                ("behind", 2 * math.pi / 3, math.inf))
+
+
+def bearing_labels(bearing) -> np.ndarray:
+  """The ``BEARING_BINS`` name of each |bearing| (rad); raises on NaN."""
+  b = np.abs(np.asarray(bearing, np.float64))
+  if not np.all(np.isfinite(b)):
+    raise ValueError("bearing is invalid: accepted are finite angles (rad), got a NaN or inf")
+  names = np.array([name for name, _, _ in BEARING_BINS])
+  edges = np.array([hi for _, _, hi in BEARING_BINS[:-1]])
+  return names[np.searchsorted(edges, b, side="right")]
+
+
 @dataclasses.dataclass
 class EvalResult:
   """``table``: group -> row (``TABLE_COLUMNS``); ``episodes``: per env."""
@@ -232,6 +249,13 @@ class EvalResult:
   table: dict
   episodes: dict
   labels: np.ndarray
+
+  def by_bearing(self) -> dict:
+    """The table again, grouped by where the target lay from the start
+    heading (``BEARING_BINS`` of |bearing|) instead of by family: whether
+    the policy turns towards targets to its side and behind it, where it
+    walks to those ahead (a group no episode falls in is left out)."""
+    return _table(self.episodes, bearing_labels(self.episodes["bearing"]))
 
   def format(self) -> str:
     head = f"{'group':<16}" + "".join(f"{c:>14}" for c in ("n", "tcr", "success", "fall",
@@ -385,6 +409,9 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
     raise RuntimeError("evaluate: some episodes did not end within max_steps (bug: the step "
                        "cap truncates every episode)")
   episodes = {k: np.asarray(v) for k, v in latched.items()}
+  # the task's target bearing (rad, from the start heading; host side: the
+  # compiled evaluation is unchanged) for ``EvalResult.by_bearing``
+  episodes["bearing"] = np.asarray(jax.device_get(tasks.bearing), np.float32)
   result = EvalResult(table=_table(episodes, labels), episodes=episodes, labels=labels)
   if verbose:
     print(result.format())

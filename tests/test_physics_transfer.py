@@ -46,6 +46,9 @@ def test_two_rates_in_one_report(tmp_path):
   for r in rows.values():
     assert r["policy"]["all"]["n"] == 2 and "open_loop_tg" not in r
     assert np.isfinite(r["policy"]["all"]["tcr_mean"])
+    # the same episodes by target bearing: every episode in one bin
+    by = r["policy_by_bearing"]
+    assert by["all"]["n"] == 2 and sum(v["n"] for g, v in by.items() if g != "all") == 2
   on_disk = json.loads(out.read_text())
   assert on_disk["stamp"]["revision"] and on_disk["rows"].keys() == rows.keys()
 
@@ -64,3 +67,4 @@ def test_preset_mode_runs_the_tg_alone(monkeypatch):
                                   "1", "--max-steps", "5"])
   row = report["rows"]["fast"]
   assert row["own"] and "policy" not in row and row["open_loop_tg"]["all"]["n"] == 1
+  assert row["open_loop_tg_by_bearing"]["all"]["n"] == 1

@@ -101,7 +101,7 @@ def evaluations(nav):
   return out, R.TRACE_COUNTS["evaluate"] - before
 
 
-def test_evaluate_one_episode_per_env(evaluations):
+def test_evaluate_one_episode_per_env(evaluations, nav):
   out, traces = evaluations
   assert traces == 1   # compiled once for both baselines and both calls
   for name, res in out.items():
@@ -115,6 +115,14 @@ def test_evaluate_one_episode_per_env(evaluations):
       # each fall test's rate counts fall episodes only; every fall has a test
       causes = [row[f"fall_{c}_rate"] for c in E.FALL_CAUSES]
       assert max(causes) <= row["fall_rate"] <= sum(causes) + 1e-9
+    # each episode's target bearing, from the start heading; grouped by it,
+    # the same episodes again
+    bearing = res.episodes["bearing"]
+    assert bearing.shape == (4,) and (np.abs(bearing) <= nav.config.terrain.max_bearing).all()
+    by = res.by_bearing()
+    assert set(by) - {"all"} <= {b[0] for b in R.BEARING_BINS}
+    assert sum(r["n"] for g, r in by.items() if g != "all") == 4
+    assert by["all"]["tcr_mean"] == pytest.approx(res.table["all"]["tcr_mean"])
   stand = out["stand"]
   # Standing still: every episode is cut by the cap, nothing is achieved.
   np.testing.assert_array_equal(stand.episodes["timeout"], 1.0)
@@ -139,6 +147,24 @@ def test_table_gives_each_fall_tests_rate_per_group():
   assert table["a"]["fall_trunk_rate"] == 0.5 and table["a"]["fall_height_rate"] == 0.0
   assert table["all"]["fall_shin_rate"] == 0.25 and table["all"]["fall_tilt_rate"] == 0.25
   assert all(table["b"][f"fall_{c}_rate"] == 0.0 for c in E.FALL_CAUSES)
+
+
+def test_bearing_bins_split_targets_ahead_beside_and_behind():
+  deg = np.radians([0.0, -59.0, 60.0, -119.0, 120.0, 179.9, -180.0])
+  np.testing.assert_array_equal(
+      R.bearing_labels(deg), ["ahead", "ahead", "side", "side", "behind", "behind", "behind"])
+  with pytest.raises(ValueError, match="bearing"):
+    R.bearing_labels([0.0, np.nan])
+  n = 4
+  eps = {k: np.zeros(n, np.float32) for k in E.EPISODE_METRICS + ("length",)}
+  eps["tcr"][:] = [1.0, 0.8, 0.2, 0.0]
+  eps["bearing"] = np.radians([10.0, -30.0, 170.0, -150.0]).astype(np.float32)
+  res = R.EvalResult(table=R._table(eps, np.array(["flat"] * n)), episodes=eps,
+                     labels=np.array(["flat"] * n))
+  by = res.by_bearing()
+  assert list(by) == ["ahead", "behind", "all"]   # no target beside: no row
+  assert by["ahead"]["tcr_mean"] == pytest.approx(0.9)
+  assert by["behind"]["tcr_mean"] == pytest.approx(0.1) and by["behind"]["n"] == 2
 
 
 def test_evaluate_is_reproducible_and_policy_dependent(evaluations):
