@@ -133,7 +133,9 @@ def markdown(rows: dict) -> str:
     s = row["summary"]
     n = s["tcr"]["mean"]["n_episodes"]
     lines.append(f"- {name}: {n} episodes, success {s['success']['mean']['mean']:.0%}, "
-                 f"fall {s['fall']['mean']['mean']:.0%}, timeout "
+                 f"fall {s['fall']['mean']['mean']:.0%} (by test: " + ", ".join(
+                     f"{c} {s[f'fall_{c}']['mean']['mean']:.0%}" for c in tables.FALL_CAUSES)
+                 + "), timeout "
                  f"{s['timeout']['mean']['mean']:.0%}, mean |a_t - a_t-1| "
                  f"{s['mean_abs_action_change']['mean']['mean']:.4f}; evaluation "
                  f"{row['eval_wall_s']:.0f} s (compile included), episodes capped at "

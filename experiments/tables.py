@@ -80,8 +80,12 @@ PRESETS = ("cpu", "gpu")
 EVAL_PHYSICS = ("paper", "run")
 VARIANTS = ("full", "reactive", "blind", "sequential", "single_family", "curriculum")
 EVAL_SEED = 0          # scene tasks and evaluation key: the same for every row and seed
+# The fall tests (mjx_loco.env.FALL_CAUSES, without importing jax here; a
+# test checks they agree): each episode stores which of them fired.
+FALL_CAUSES = ("trunk", "tilt", "height", "shin", "obstacle")
 EPISODE_FIELDS = ("tcr", "success", "fall", "timeout", "out_of_bounds", "nonfinite", "length",
-                  "mean_abs_action_change", "final_goal_distance")
+                  "mean_abs_action_change", "final_goal_distance") + tuple(
+                      f"fall_{c}" for c in FALL_CAUSES)
 
 # Smoke (toy scale on CPU): tests/test_train.py's tiny run -- 4 envs, 8-step
 # unrolls, 2 minibatches, 1 epoch, 10-step episodes -- for 2 iterations.
@@ -472,7 +476,9 @@ def evaluate_run(exp: ExperimentConfig, row: Row, seed: int, verbose: bool = Tru
   # config, per_scene and EVAL_SEED; the step cap from those and max_steps).
   ident = {"env": dataclasses.asdict(ecfg), "scenes": repr(scfg), "per_scene": exp.per_scene,
            "max_steps_flag": exp.max_steps, "eval_seed": EVAL_SEED, "time_limit": "route",
-           "policy_iteration": policy_meta["iteration"], "deterministic": True}
+           "policy_iteration": policy_meta["iteration"], "deterministic": True,
+           # a cache written before a field was stored misses it: computed anew
+           "episode_fields": list(EPISODE_FIELDS)}
   cache = os.path.join(path, "scene_eval", _hash(ident) + ".json")
   if os.path.exists(cache):
     with open(cache) as f:
@@ -545,7 +551,9 @@ def improvement_range(full: dict, reactive: dict) -> dict:
 COLUMNS = SCENES + ("mean",)
 # Per-episode fields each row summarises (results.json ``rows.<id>.summary``);
 # fall and timeout say how a low tcr came about (table.md's outcomes line).
-SUMMARY_FIELDS = ("tcr", "success", "fall", "timeout", "mean_abs_action_change")
+# fall_<test>: the share of episodes each fall test ended (not exclusive).
+SUMMARY_FIELDS = ("tcr", "success", "fall", "timeout", "mean_abs_action_change") + tuple(
+    f"fall_{c}" for c in FALL_CAUSES)
 
 
 def _cell(m: dict, digits: int = 2) -> str:
@@ -721,11 +729,17 @@ def notes(exp: ExperimentConfig, results: dict) -> str:
 
 
 def outcome_text(row: dict) -> str:
-  """``name: success a, fall b, timeout c (n episodes)`` from a row's summary."""
+  """``name: success a, fall b (by test: ...), timeout c (n episodes)`` from a
+  row's summary (the tests are not exclusive; a row summarised before they
+  were stored has no breakdown)."""
   sm = row["summary"]
+  causes = ""
+  if all(f"fall_{c}" in sm for c in FALL_CAUSES):
+    causes = " (by test: " + ", ".join(
+        f"{c} {sm[f'fall_{c}']['mean']['mean']:.2f}" for c in FALL_CAUSES) + ")"
   return (f"{row['name']}: success {sm['success']['mean']['mean']:.2f}, fall "
-          f"{sm['fall']['mean']['mean']:.2f}, timeout {sm['timeout']['mean']['mean']:.2f} "
-          f"({sm['tcr']['mean']['n_episodes']} episodes)")
+          f"{sm['fall']['mean']['mean']:.2f}{causes}, timeout "
+          f"{sm['timeout']['mean']['mean']:.2f} ({sm['tcr']['mean']['n_episodes']} episodes)")
 
 
 def write_outputs(exp: ExperimentConfig, results: dict, extra_markdown=None) -> None:

@@ -193,6 +193,27 @@ def test_summaries_state_what_the_std_is_over():
   assert row["mean"]["std_seeds"] == pytest.approx(0.175)
 
 
+def test_episodes_store_each_fall_test_and_the_outcomes_name_them():
+  from mjx_loco import env as nav_env
+  assert tables.FALL_CAUSES == nav_env.FALL_CAUSES   # tables.py keeps jax unimported
+  assert all(f"fall_{c}" in tables.EPISODE_FIELDS and f"fall_{c}" in tables.SUMMARY_FIELDS
+             for c in tables.FALL_CAUSES)
+  # 2 episodes per scene: one a shin fall, one a success
+  eps = {s: {f: [0.0, 0.0] for f in tables.EPISODE_FIELDS} for s in SCENES}
+  for s in SCENES:
+    eps[s]["fall"] = eps[s]["fall_shin"] = [1.0, 0.0]
+    eps[s]["success"] = [0.0, 1.0]
+  row = {"summary": scene_eval.summarize(eps), "eval_wall_s": 1.0, "max_steps": 10}
+  md = scene_eval.markdown({"p": row})
+  assert "fall 50% (by test: trunk 0%, tilt 0%, height 0%, shin 50%, obstacle 0%)" in md
+  text = tables.outcome_text(dict(row, name="p"))
+  assert "fall 0.50 (by test: trunk 0.00, tilt 0.00, height 0.00, shin 0.50" in text
+  # a row summarised before the tests were stored: no breakdown, no error
+  old = dict(row, name="p", summary={k: v for k, v in row["summary"].items()
+                                     if not k.startswith("fall_")})
+  assert "by test" not in tables.outcome_text(old)
+
+
 def test_pmtg_improvement_and_markdown():
   full = {c: {"mean": 0.6, "std_seeds": 0.1} for c in tables.COLUMNS}
   reactive = {c: {"mean": 0.3, "std_seeds": 0.0} for c in tables.COLUMNS}
@@ -246,13 +267,17 @@ def _check_outputs(out, results, names, per_scene):
         assert len(eps[s][field]) == per_scene, (rid, s, field)
       tcr = np.asarray(eps[s]["tcr"])
       assert np.all((tcr >= 0) & (tcr <= 1))
+      # each fall has at least one fall test that fired, and a test fires on falls only
+      fall = np.asarray(eps[s]["fall"])
+      causes = np.stack([eps[s][f"fall_{c}"] for c in tables.FALL_CAUSES])
+      assert np.all(causes.max(axis=0) <= fall) and np.all(fall <= causes.sum(axis=0))
       assert np.all(np.asarray(eps[s]["length"]) <= tables.SMOKE_MAX_STEPS)
       assert row["summary"]["tcr"][s]["mean"] == pytest.approx(tcr.mean())
       assert row["summary"]["tcr"][s]["std_episodes"] == pytest.approx(tcr.std())
     for field in ("fall", "timeout", "success"):
       pooled = np.concatenate([eps[s][field] for s in SCENES])
       assert row["summary"][field]["mean"]["mean"] == pytest.approx(pooled.mean()), field
-    assert tables.outcome_text(row) in md
+    assert tables.outcome_text(row) in md and "(by test: trunk" in tables.outcome_text(row)
     assert f"({len(SCENES) * per_scene} episodes)" in tables.outcome_text(row)
   assert "Evaluation wall time per row" in md
   from PIL import Image
