@@ -664,6 +664,13 @@ def main(argv=None):
   p.add_argument("--minibatches", type=int, default=None, help="minibatches per epoch")
   p.add_argument("--epochs", type=int, default=None, help="SGD passes over each batch")
   p.add_argument("--learning-rate", type=float, default=None, help="Adam learning rate")
+  p.add_argument("--discount", type=float, default=None,
+                 help="PPO's discount per 100 Hz policy step, in (0, 1] (default 0.99: a "
+                      "1 s horizon; a half turn towards a target behind takes longer)")
+  p.add_argument("--gae-lambda", type=float, default=None,
+                 help="GAE's lambda, in (0, 1] (default 0.95)")
+  p.add_argument("--entropy-cost", type=float, default=None,
+                 help="weight of the entropy bonus in PPO's loss, >= 0 (default 1e-3)")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
   p.add_argument("--minutes", type=float, default=None,
                  help="wall-clock budget of this call's training loop: when spent, end early "
@@ -688,7 +695,10 @@ def main(argv=None):
   overrides = {k: v for k, v in (("unroll_length", args.unroll_length),
                                  ("num_minibatches", args.minibatches),
                                  ("num_updates_per_batch", args.epochs),
-                                 ("learning_rate", args.learning_rate)) if v is not None}
+                                 ("learning_rate", args.learning_rate),
+                                 ("discounting", args.discount),
+                                 ("gae_lambda", args.gae_lambda),
+                                 ("entropy_cost", args.entropy_cost)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, **overrides)

@@ -172,7 +172,8 @@ def test_cli_help_documents_every_flag(capsys):
   text = capsys.readouterr().out
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
-               "--physics", "--no-background-compile", "--overwrite"):
+               "--physics", "--no-background-compile", "--overwrite", "--discount",
+               "--gae-lambda", "--entropy-cost", "--learning-rate"):
     assert flag in text
 
 
@@ -186,6 +187,25 @@ def test_cli_passes_the_background_compile_and_overwrite_choices(monkeypatch):
   train.main(["--steps", "122880", "--no-background-compile"])
   train.main(["--steps", "122880", "--overwrite"])
   assert seen == [(True, False), (False, False), (True, True)]
+
+
+def test_cli_ppo_flags_reach_the_config_or_raise(monkeypatch):
+  """``--discount``, ``--gae-lambda`` and ``--entropy-cost`` set PPO's
+  fields (and the recipe a resume checks); bad values raise before anything
+  compiles."""
+  seen = []
+  monkeypatch.setattr(train, "train", lambda cfg, *a, **k: seen.append(cfg) or {
+      "env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880", "--discount", "0.995", "--gae-lambda", "0.9",
+              "--entropy-cost", "0.01"])
+  ppo_cfg = seen[0].ppo
+  assert (ppo_cfg.discounting, ppo_cfg.gae_lambda, ppo_cfg.entropy_cost) == (0.995, 0.9, 0.01)
+  assert ("discounting", 0.995) in seen[0].recipe
+  for flag, value, field in (("--discount", "1.5", "discounting"),
+                             ("--gae-lambda", "0", "gae_lambda"),
+                             ("--entropy-cost", "-1", "entropy_cost")):
+    with pytest.raises(ValueError, match=f"{field}=.* is invalid"):
+      train.main(["--steps", "122880", flag, value])
 
 
 def test_background_compile_off_starts_none(monkeypatch, tmp_path):
