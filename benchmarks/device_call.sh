@@ -15,6 +15,8 @@
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
+#   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
+#                                   # in runs/g10[_<variant>]_d<discount>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -59,6 +61,13 @@ case "$variant" in  # single_family needs --families: not a phase's run
 esac
 rundir=runs/g10
 [ "$variant" = full ] || rundir="runs/g10_$variant"
+# DISCOUNT: PPO's discount for the training phases (train --discount), in a
+# run directory of its own; unset: the preset's 0.99.
+ppo_flags=()
+if [ -n "${DISCOUNT:-}" ]; then
+  ppo_flags=(--discount "$DISCOUNT")
+  rundir="${rundir}_d$DISCOUNT"
+fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then
@@ -94,7 +103,8 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   start=(--out "$rundir" --minutes 6)
   [ "$phase" = resume ] && start=(--resume "$rundir" --minutes 6.5)
   run timeout 520 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
-    --steps 150000000 --no-eval --no-progress "${start[@]}" > "$OUT/train.log" 2>&1
+    --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} "${start[@]}" \
+    > "$OUT/train.log" 2>&1
   pack_run
 elif [ "$phase" = resume_eval ]; then
   # Issue 7 when the session's device time holds only two calls: the
@@ -104,7 +114,8 @@ elif [ "$phase" = resume_eval ]; then
   # measuring (its paper-physics env compiled cold) in a piece that ran
   # past 245 s; so 3.25 minutes of loop and 270 s for the evaluation.
   run timeout 310 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
-    --steps 150000000 --no-eval --no-progress --resume "$rundir" --minutes 3.25 > "$OUT/train.log" 2>&1
+    --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} \
+    --resume "$rundir" --minutes 3.25 > "$OUT/train.log" 2>&1
   pack_run
   run timeout 270 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1

@@ -271,6 +271,15 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
     full_cmd = pieces("full", phase)[0]
     assert full_cmd[full_cmd.index(run_flag) + 1] == "runs/g10"
   assert pieces("blind", "resume_eval")[1][4] == "runs/g10_blind"
+  # DISCOUNT: the flag on every training piece, a run directory of its own
+  for phase in ("train", "resume", "resume_eval"):
+    _, logged = _dry_run(phase, tmp_path / f"d_{phase}", VARIANT="blind", DISCOUNT="0.995")
+    train_cmd = logged[0]
+    assert train_cmd[train_cmd.index("--discount") + 1] == "0.995"
+    run_flag = "--out" if phase == "train" else "--resume"
+    assert train_cmd[train_cmd.index(run_flag) + 1] == "runs/g10_blind_d0.995"
+    assert "--discount" not in pieces("blind", phase)[0]
+  assert _dry_run("resume_eval", tmp_path / "d_eval", DISCOUNT="0.995")[1][1][4] == "runs/g10_d0.995"
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 
