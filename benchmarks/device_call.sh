@@ -15,6 +15,8 @@
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
+#   NO_BASELINE=1 bash benchmarks/device_call.sh resume_eval  # the policy's evaluation
+#                                   # alone, so the resume gets 4 minutes (train + it: 10)
 #   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
 #                                   # in runs/g10[_<variant>]_d<discount>
 #
@@ -113,12 +115,20 @@ elif [ "$phase" = resume_eval ]; then
   # of start-up and reload) and the evaluation's first run 231.5 s of
   # measuring (its paper-physics env compiled cold) in a piece that ran
   # past 245 s; so 3.25 minutes of loop and 270 s for the evaluation.
-  run timeout 310 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
+  # NO_BASELINE=1: the policy alone (the open-loop TG's row is the same on
+  # the same tasks: the full run's JSON has it), about half the evaluation,
+  # so the resume gets the whole 4 minutes that `train` + `resume` give.
+  minutes=3.25 resume_s=310 eval_s=270 eval_flags=()
+  if [ -n "${NO_BASELINE:-}" ]; then
+    minutes=4 resume_s=345 eval_s=235 eval_flags=(--no-baseline)
+  fi
+  run timeout "$resume_s" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} \
-    --resume "$rundir" --minutes 3.25 > "$OUT/train.log" 2>&1
+    --resume "$rundir" --minutes "$minutes" > "$OUT/train.log" 2>&1
   pack_run
-  run timeout 270 python experiments/physics_transfer.py "$rundir" --physics paper \
-    --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
+  run timeout "$eval_s" python experiments/physics_transfer.py "$rundir" --physics paper \
+    --envs-per-family 84 ${eval_flags[@]+"${eval_flags[@]}"} \
+    --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = eval ]; then
   # Issue 7's evaluation at the paper's 1 kHz: 84 episodes x 12 families
   # (>= 1000), the policy beside the open-loop TG. Needs $rundir/policy

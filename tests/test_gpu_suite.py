@@ -255,6 +255,20 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   assert usage.returncode == 2 and "usage" in usage.stderr
 
 
+def test_device_call_resume_eval_without_the_baseline_resumes_for_4_minutes(tmp_path,
+                                                                         monkeypatch):
+  """``NO_BASELINE=1``: the evaluation of the policy alone, and the resume
+  gets the 4 minutes that make 10 with ``train``'s 6, within one command."""
+  proc, pieces = _dry_run("resume_eval", tmp_path / "nb", NO_BASELINE="1", VARIANT="blind")
+  assert proc.returncode == 0, proc.stderr
+  resume, evaluation = pieces
+  assert resume[resume.index("--minutes") + 1] == "4"
+  assert 4 * 60 + 100 <= int(resume[1]) and int(resume[1]) + int(evaluation[1]) <= 590
+  assert "--no-baseline" in evaluation and evaluation[4] == "runs/g10_blind"
+  _, plain = _dry_run("resume_eval", tmp_path / "plain")
+  assert "--no-baseline" not in plain[1] and plain[0][plain[0].index("--minutes") + 1] == "3.25"
+
+
 def test_device_call_training_phases_take_the_variant(tmp_path):
   """``VARIANT=blind`` gives the training phases the ablation's flag and its
   own run directory (the full run's checkpoints stay apart); a variant the
