@@ -19,6 +19,8 @@
 #                                   # alone, so the resume gets 4 minutes (train + it: 10)
 #   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
 #                                   # in runs/g10[_<variant>]_d<discount>
+#   STEERING=0.5 bash benchmarks/device_call.sh train  # the TG's steer entry (train
+#                                   # --steering), in runs/g10[_<variant>][_d<g>]_s<k>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -69,6 +71,11 @@ ppo_flags=()
 if [ -n "${DISCOUNT:-}" ]; then
   ppo_flags=(--discount "$DISCOUNT")
   rundir="${rundir}_d$DISCOUNT"
+fi
+# STEERING: the TG's steer strength (train --steering), likewise.
+if [ -n "${STEERING:-}" ]; then
+  ppo_flags+=(--steering "$STEERING")
+  rundir="${rundir}_s$STEERING"
 fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 

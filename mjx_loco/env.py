@@ -688,8 +688,7 @@ class NavEnv(Env):
     self.foot_radius = float(self.mj_model.geom_size[foot][0]) if foot >= 0 else _FOOT_RADIUS
     pc = config.pmtg
     if config.action_offset == "open_loop_gait":
-      tg = pmtg.encode_tg_params(pc, pmtg.make_tg_params(pc, **pmtg.OPEN_LOOP_PARAMS))
-      offset = np.concatenate([np.asarray(tg), np.zeros(robot.NUM_JOINTS)])
+      offset = np.asarray(pmtg.tg_action(pc, pmtg.make_tg_params(pc, **pmtg.OPEN_LOOP_PARAMS)))
     else:
       offset = np.zeros(pmtg.action_size(pc))
     self.action_offset = np.asarray(offset, np.float32)
@@ -768,9 +767,7 @@ class NavEnv(Env):
     params = pmtg.make_tg_params(pc, frequency=mid("frequency"),
                                  intensity=pc.intensity_range[0], walking_height=0.32,
                                  swing_stance_ratio=mid("swing_stance_ratio"))
-    tg = np.asarray(pmtg.encode_tg_params(pc, params))
-    return (np.concatenate([tg, np.zeros(robot.NUM_JOINTS)]) - self.action_offset).astype(
-        np.float32)
+    return (np.asarray(pmtg.tg_action(pc, params)) - self.action_offset).astype(np.float32)
 
   def open_loop_action(self) -> np.ndarray:
     """The raw policy action of the open-loop trot (``pmtg.OPEN_LOOP_PARAMS``).
@@ -782,9 +779,8 @@ class NavEnv(Env):
     if pc.action_mode != "pmtg":
       raise ValueError(f"pmtg.action_mode={pc.action_mode!r} is invalid for the open-loop "
                        "gait: accepted value is 'pmtg' (the reactive policy has no TG)")
-    tg = np.asarray(pmtg.encode_tg_params(pc, pmtg.make_tg_params(pc, **pmtg.OPEN_LOOP_PARAMS)))
-    return (np.concatenate([tg, np.zeros(robot.NUM_JOINTS)]) - self.action_offset).astype(
-        np.float32)
+    params = pmtg.make_tg_params(pc, **pmtg.OPEN_LOOP_PARAMS)
+    return (np.asarray(pmtg.tg_action(pc, params)) - self.action_offset).astype(np.float32)
 
   # -- Tasks --------------------------------------------------------------------
 

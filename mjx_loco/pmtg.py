@@ -24,6 +24,7 @@ Action layout (``action_mode='pmtg'``, 16 dims)::
     [3] swing_stance_ratio   swing speed / stance speed, in swing_stance_ratio_range
     [4:16] residuals         rad, +-residual_scale, joint order FR, FL, RR, RL
                              x (abduction, hip, knee)
+    [16] steer               in [-1, 1], only with ``steering > 0`` (17 dims)
 
 ``action_mode='reactive'`` (12 dims): targets = STANDING_POSE + reactive_scale
 * squash(action), same joint order.
@@ -49,6 +50,18 @@ The trajectory generator (bullet3's ``tg_simple.py`` / ``controller_simple.py``)
   ``swing = I (center_swing + swing_amplitude cos phi)``,
   ``extend = h + I A(phi) sin phi``, ``A = lift_amplitude`` in swing and
   ``stance_amplitude`` in stance. sin phi < 0 in swing, so the leg shortens.
+* Steering (``PMTGConfig.steering = k > 0``, not in the paper's TG): the
+  swing of the right legs is scaled by ``1 + k * steer`` and of the left legs
+  by ``1 - k * steer``. The longer strides of one side yaw the trunk towards
+  the other side, so steer > 0 turns left (counter-clockwise, towards a
+  positive target heading g_h) and steer < 0 turns right. Zero steer is the
+  paper's TG exactly. Why it exists: without it the TG walks only straight,
+  and a turn must come from phase-locked residuals. A policy trained on the
+  GPU preset learned such a turn to the left only. On flat ground it reached
+  the targets to its left and behind it (by a left half turn), and missed
+  nearly all the targets to its right, even those ahead
+  (experiments/results/gpu_fast_2026-12-20_0a2ce1f/README.md). One symmetric
+  entry makes both turns the two signs of one output.
 * The observed phase (``tg_observation``) is the integrator's, i.e. the
   phase of FL, whose offset is 0 in every gait. The TG leaves abduction at 0;
   only the residuals move it.
@@ -139,6 +152,9 @@ class PMTGConfig:
     reactive_scale: reactive action bound around the standing pose, rad.
       The default 1.0 lets the reactive policy reach most of the range the
       TG + residual can (TG swing of +-0.5 rad plus residuals).
+    steering: k in [0, 1], the stride difference between the sides at full
+      steer as a fraction of the stride (module doc); 0 (default, the
+      paper's TG): no steer entry in the action.
     swing_amplitude, lift_amplitude, stance_amplitude, center_swing: the
       TG's leg-trajectory shape (bullet3 controller_simple defaults: 0.5,
       0.9, -0.02, 0). lift_amplitude is the swing height at I = 1, in rad
@@ -154,6 +170,7 @@ class PMTGConfig:
   swing_stance_ratio_range: tuple = (0.5, 4.0)
   residual_scale: float = 0.35
   reactive_scale: float = 1.0
+  steering: float = 0.0
   swing_amplitude: float = 0.5
   lift_amplitude: float = 0.9
   stance_amplitude: float = -0.02
@@ -175,6 +192,7 @@ class PMTGConfig:
                  lower_open=True)
     _check_scalar("residual_scale", self.residual_scale, 0.0, math.pi)
     _check_scalar("reactive_scale", self.reactive_scale, 0.0, math.pi)
+    _check_scalar("steering", self.steering, 0.0, 1.0)
     _check_scalar("swing_amplitude", self.swing_amplitude, 0.0, 1.5)
     _check_scalar("lift_amplitude", self.lift_amplitude, 0.0, 2.0)
     _check_scalar("stance_amplitude", self.stance_amplitude, -1.0, 1.0)
@@ -190,12 +208,15 @@ class PMTGConfig:
 
 
 class TGParams(NamedTuple):
-  """TG parameters; each field a float array of the same (batch) shape."""
+  """TG parameters; each field a float array of the same (batch) shape.
+  ``steer`` may be None: straight ahead (None is no pytree leaf, so a
+  4-field batch still vmaps)."""
 
   frequency: jax.Array
   intensity: jax.Array
   walking_height: jax.Array
   swing_stance_ratio: jax.Array
+  steer: Optional[jax.Array] = None
 
 
 class TGState(NamedTuple):
@@ -210,7 +231,8 @@ def initial_tg_state(phase=0.0) -> TGState:
 
 
 def make_tg_params(config: PMTGConfig = PMTGConfig(), *, frequency: float, intensity: float,
-                   walking_height: float, swing_stance_ratio: float) -> TGParams:
+                   walking_height: float, swing_stance_ratio: float,
+                   steer: float = 0.0) -> TGParams:
   """Fixed (host-side) TG parameters, checked against the config's ranges.
 
   Raises ValueError naming the field for a value outside its range (e.g. a
@@ -224,7 +246,11 @@ def make_tg_params(config: PMTGConfig = PMTGConfig(), *, frequency: float, inten
     if not (np.all(np.isfinite(arr)) and np.all(arr >= lo) and np.all(arr <= hi)):
       raise ValueError(f"{name}={value!r} is invalid: accepted range is [{lo}, {hi}] "
                        f"(PMTGConfig.{name}_range)")
-  return TGParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+  arr = np.asarray(steer, np.float64)
+  if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= 1.0)):
+    raise ValueError(f"steer={steer!r} is invalid: accepted range is [-1, 1]")
+  return TGParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()},
+                  steer=jnp.asarray(steer, jnp.float32))
 
 
 # ----------------------------------------------------------------------------
@@ -283,12 +309,23 @@ def leg_phases(phase: jax.Array, swing_stance_ratio: jax.Array,
 # Leg trajectory and the Laikago mapping
 
 
+# +1 for the right legs, -1 for the left, in our leg order FR, FL, RR, RL.
+LEG_SIDE = np.array([1.0 if leg.endswith("R") else -1.0 for leg in robot.LEGS], np.float32)
+
+
 def swing_extend(leg_phase: jax.Array, intensity: jax.Array, walking_height: jax.Array,
-                 config: PMTGConfig = PMTGConfig()) -> tuple[jax.Array, jax.Array]:
-  """(swing, extend) for legs at ``leg_phase``; intensity/height broadcast."""
+                 config: PMTGConfig = PMTGConfig(),
+                 steer=None) -> tuple[jax.Array, jax.Array]:
+  """(swing, extend) for legs at ``leg_phase``; intensity/height/steer broadcast.
+
+  ``steer`` scales each side's swing by ``1 +- config.steering * steer``
+  (module doc); lift and stance shape are the same on both sides."""
   intensity = jnp.asarray(intensity)[..., None]
   walking_height = jnp.asarray(walking_height)[..., None]
-  swing = intensity * (config.center_swing + config.swing_amplitude * jnp.cos(leg_phase))
+  steer = 0.0 if steer is None else steer
+  side_scale = 1.0 + config.steering * jnp.asarray(steer, jnp.float32)[..., None] * LEG_SIDE
+  swing = intensity * side_scale * (config.center_swing
+                                    + config.swing_amplitude * jnp.cos(leg_phase))
   in_swing = leg_phase >= math.pi
   amplitude = jnp.where(in_swing, config.lift_amplitude, config.stance_amplitude)
   extend = walking_height + intensity * amplitude * jnp.sin(leg_phase)
@@ -315,7 +352,8 @@ def tg_step(params: TGParams, state: TGState, dt: float,
   """
   phase = advance_phase(state.phase, params.frequency, params.swing_stance_ratio, dt)
   phases = leg_phases(phase, params.swing_stance_ratio, config)
-  swing, extend = swing_extend(phases, params.intensity, params.walking_height, config)
+  swing, extend = swing_extend(phases, params.intensity, params.walking_height, config,
+                               params.steer)
   targets = robot.clip_targets(leg_space_to_joints(swing, extend))
   return targets, TGState(phase=phase)
 
@@ -357,8 +395,15 @@ def foot_in_hip_frame(joints: jax.Array) -> tuple[jax.Array, jax.Array]:
 # Policy-facing interface
 
 
+def num_steer_entries(config: PMTGConfig) -> int:
+  """1 where the action ends with a steer entry (PMTG with steering > 0), else 0."""
+  return int(config.action_mode == "pmtg" and config.steering > 0)
+
+
 def action_size(config: PMTGConfig) -> int:
-  return NUM_TG_PARAMS + robot.NUM_JOINTS if config.action_mode == "pmtg" else robot.NUM_JOINTS
+  if config.action_mode != "pmtg":
+    return robot.NUM_JOINTS
+  return NUM_TG_PARAMS + robot.NUM_JOINTS + num_steer_entries(config)
 
 
 def tg_observation_size(config: PMTGConfig) -> int:
@@ -378,10 +423,13 @@ def _unit_to_range(s: jax.Array, lo: float, hi: float) -> jax.Array:
 
 
 def decode_tg_params(config: PMTGConfig, action: jax.Array) -> TGParams:
-  """The TG parameters of a PMTG action (..., 16), each inside its range."""
+  """The TG parameters of a PMTG action (..., action_size), each inside its
+  range; the steer (in [-1, 1]) from the last entry with steering, else 0."""
   s = squash(config, action[..., :NUM_TG_PARAMS])
+  steer = (squash(config, action[..., -1]) if num_steer_entries(config)
+           else jnp.zeros(action.shape[:-1], jnp.float32))
   return TGParams(*(_unit_to_range(s[..., i], *config.param_range(name))
-                    for i, name in enumerate(TG_PARAM_NAMES)))
+                    for i, name in enumerate(TG_PARAM_NAMES)), steer=steer)
 
 
 def encode_tg_params(config: PMTGConfig, params: TGParams) -> jax.Array:
@@ -399,6 +447,24 @@ def encode_tg_params(config: PMTGConfig, params: TGParams) -> jax.Array:
     s = jnp.clip(s, -1.0 + 1e-6, 1.0 - 1e-6)
     entries.append(jnp.arctanh(s) if config.squash == "tanh" else s)
   return jnp.stack(entries, axis=-1)
+
+
+def tg_action(config: PMTGConfig, params: TGParams, residuals=None) -> jax.Array:
+  """The whole PMTG action (..., action_size) that runs the TG at ``params``
+  with these residuals (rad; default 0), steer included with steering: what
+  a policy outputs for an open-loop gait (``decode_tg_params`` inverts it)."""
+  tg = encode_tg_params(config, params)
+  batch = tg.shape[:-1]
+  res = (jnp.zeros(batch + (robot.NUM_JOINTS,), jnp.float32) if residuals is None else
+         jnp.asarray(residuals, jnp.float32) / max(config.residual_scale, 1e-12))
+  res = jnp.clip(res, -1.0 + 1e-6, 1.0 - 1e-6)
+  parts = [tg, jnp.arctanh(res) if config.squash == "tanh" else res]
+  if num_steer_entries(config):
+    steer = 0.0 if params.steer is None else params.steer
+    st = jnp.clip(jnp.broadcast_to(jnp.asarray(steer, jnp.float32), batch),
+                  -1.0 + 1e-6, 1.0 - 1e-6)[..., None]
+    parts.append(jnp.arctanh(st) if config.squash == "tanh" else st)
+  return jnp.concatenate(parts, axis=-1)
 
 
 def action_to_targets(config: PMTGConfig, action: jax.Array, tg_state: TGState,
@@ -422,7 +488,8 @@ def action_to_targets(config: PMTGConfig, action: jax.Array, tg_state: TGState,
     return robot.clip_targets(targets), tg_state, empty_obs
   params = decode_tg_params(config, action)
   tg_targets, new_state = tg_step(params, tg_state, dt, config)
-  residual = config.residual_scale * squash(config, action[..., NUM_TG_PARAMS:])
+  residual = config.residual_scale * squash(
+      config, action[..., NUM_TG_PARAMS:NUM_TG_PARAMS + robot.NUM_JOINTS])
   targets = robot.clip_targets(tg_targets + residual)
   return targets, new_state, tg_observation(new_state)
 

@@ -162,13 +162,16 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
                 reward: Optional[str] = None, physics: Optional[str] = None,
-                **ppo_overrides) -> TrainConfig:
+                steering: Optional[float] = None, **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
   ``physics``: None (the preset's: ``fast`` on cpu, ``paper`` on gpu) or
   one of ``robot.PRESETS`` for training; given, the evaluation runs at the
-  ``paper`` physics (1 kHz) whatever the training physics."""
+  ``paper`` physics (1 kHz) whatever the training physics.
+  ``steering``: None or 0 (the paper's TG) or the TG's steer strength k in
+  (0, 1] (``pmtg.PMTGConfig.steering``: one more action entry that turns the
+  trot); PMTG variants only."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -179,6 +182,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["physics"] = physics
     if physics not in robot.PRESETS:
       raise ValueError(f"physics={physics!r} is invalid: accepted values are {robot.PRESETS}")
+  if steering is not None:
+    recipe["steering"] = steering
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -227,6 +232,12 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                        "accepted is exactly one family name")
   elif variant == "curriculum":
     env_cfg = dataclasses.replace(env_cfg, curriculum=nav_env.CurriculumConfig(enabled=True))
+  if steering is not None:
+    if variant == "reactive" and steering:
+      raise ValueError(f"steering={steering!r} is invalid for variant='reactive': accepted "
+                       "is 0 or None (the reactive policy has no TG to steer)")
+    env_cfg = dataclasses.replace(  # PMTGConfig checks the range
+        env_cfg, pmtg=dataclasses.replace(env_cfg.pmtg, steering=float(steering)))
   if num_envs is not None:
     if not (isinstance(num_envs, int) and num_envs >= 1):
       raise ValueError(f"num_envs={num_envs!r} is invalid: accepted range is [1, inf)")
@@ -648,6 +659,11 @@ def main(argv=None):
                  help="training physics: paper (1 kHz x 10) or fast (500 Hz x 5; same 100 Hz "
                       "policy); default: the preset's (cpu: fast, gpu: paper). Given, the "
                       "evaluations run at the paper's 1 kHz")
+  p.add_argument("--steering", type=float, default=None,
+                 help="the TG's steer strength k in [0, 1]: one more action entry that "
+                      "lengthens one side's strides by up to k and shortens the other's, so "
+                      "the trot turns (not in the paper's TG; 0.5 turns ~18 deg/s at full "
+                      "steer). Default: none (the paper's TG); PMTG variants only")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -701,7 +717,8 @@ def main(argv=None):
                                  ("entropy_cost", args.entropy_cost)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
-                    args.checkpoint_every, args.reward, args.physics, **overrides)
+                    args.checkpoint_every, args.reward, args.physics, args.steering,
+                    **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -294,6 +294,9 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
     assert train_cmd[train_cmd.index(run_flag) + 1] == "runs/g10_blind_d0.995"
     assert "--discount" not in pieces("blind", phase)[0]
   assert _dry_run("resume_eval", tmp_path / "d_eval", DISCOUNT="0.995")[1][1][4] == "runs/g10_d0.995"
+  _, logged = _dry_run("resume_eval", tmp_path / "s_eval", STEERING="0.5", NO_BASELINE="1")
+  assert logged[0][logged[0].index("--steering") + 1] == "0.5"
+  assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5" == logged[1][4]
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 

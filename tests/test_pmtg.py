@@ -272,7 +272,7 @@ def test_jit_vmap_over_a_batch_with_different_parameters_per_env():
   np.testing.assert_allclose(np.asarray(t2), np.asarray(targets), atol=1e-6)
   # ... and so does each environment on its own.
   for k in (0, 1, 17, n - 1):
-    pk = pmtg.TGParams(*(x[k] for x in p))
+    pk = jax.tree.map(lambda x: x[k], p)   # (steer None: no leaf)
     tk, sk = pmtg.tg_step(pk, pmtg.TGState(phases[k]), DT, CONFIG)
     np.testing.assert_allclose(np.asarray(tk), np.asarray(targets[k]), atol=1e-6)
     assert float(sk.phase) == pytest.approx(float(new_state.phase[k]), abs=1e-6)
@@ -366,6 +366,45 @@ def test_reactive_action_is_the_standing_pose_plus_a_scaled_action():
   np.testing.assert_allclose(np.asarray(targets), expected, atol=1e-6)
 
 
+def test_steering_adds_one_action_entry_that_scales_each_sides_stride():
+  steer_cfg = dataclasses.replace(CONFIG, steering=0.5)
+  assert pmtg.action_size(steer_cfg) == 17 and pmtg.num_steer_entries(CONFIG) == 0
+  reactive = dataclasses.replace(steer_cfg, action_mode="reactive")
+  assert pmtg.action_size(reactive) == 12   # no TG, no steer
+  walk = pmtg.make_tg_params(steer_cfg, **pmtg.OPEN_LOOP_PARAMS)
+  state = pmtg.initial_tg_state(0.7)
+  # Zero steer is the paper's TG exactly (same targets as the 16-entry action).
+  plain, _, _ = pmtg.action_to_targets(CONFIG, pmtg.tg_action(CONFIG, walk), state, DT)
+  straight, _, _ = pmtg.action_to_targets(steer_cfg, pmtg.tg_action(steer_cfg, walk), state, DT)
+  np.testing.assert_array_equal(np.asarray(plain), np.asarray(straight))
+  # steer s: the right legs' swing x (1 + 0.5 s), the left legs' x (1 - 0.5 s)
+  for s in (0.6, -1.0):
+    action = pmtg.tg_action(steer_cfg, walk._replace(steer=jnp.float32(s)))
+    decoded = pmtg.decode_tg_params(steer_cfg, action)
+    assert float(decoded.steer) == pytest.approx(s, abs=1e-5)
+    phase = pmtg.advance_phase(state.phase, walk.frequency, walk.swing_stance_ratio, DT)
+    legs = pmtg.leg_phases(phase, walk.swing_stance_ratio, steer_cfg)
+    swing0, extend0 = pmtg.swing_extend(legs, walk.intensity, walk.walking_height, steer_cfg)
+    swing, extend = pmtg.swing_extend(legs, walk.intensity, walk.walking_height, steer_cfg, s)
+    side = np.array([1.0, -1.0, 1.0, -1.0])   # FR, FL, RR, RL
+    np.testing.assert_allclose(np.asarray(swing), np.asarray(swing0) * (1 + 0.5 * s * side),
+                               atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(extend), np.asarray(extend0))  # lift unchanged
+    targets, _, _ = pmtg.action_to_targets(steer_cfg, action, state, DT)
+    expected = robot.clip_targets(pmtg.leg_space_to_joints(swing, extend))
+    np.testing.assert_allclose(np.asarray(targets), np.asarray(expected), atol=1e-6)
+  # the residuals are still entries 4:16, the steer entry is the last
+  residual = jnp.linspace(-0.3, 0.3, 12)
+  a = pmtg.tg_action(steer_cfg, walk, residual)
+  assert a.shape == (17,)
+  with_res, _, _ = pmtg.action_to_targets(steer_cfg, a, state, DT)
+  np.testing.assert_allclose(np.asarray(with_res), np.clip(
+      np.asarray(straight) + np.asarray(residual), robot.JOINT_LOWER, robot.JOINT_UPPER),
+      atol=1e-5)
+  with pytest.raises(ValueError, match="^steer=1.5 is invalid"):
+    pmtg.make_tg_params(steer_cfg, **pmtg.OPEN_LOOP_PARAMS, steer=1.5)
+
+
 # ----------------------------------------------------------------------------
 # Validation
 
@@ -384,6 +423,8 @@ def test_reactive_action_is_the_standing_pose_plus_a_scaled_action():
     ("residual_scale", -0.1),
     ("reactive_scale", float("inf")),
     ("lift_amplitude", -1.0),
+    ("steering", 1.5),
+    ("steering", -0.1),
 ])
 def test_bad_config_raises_value_error_naming_the_field(field, value):
   with pytest.raises(ValueError, match=field) as info:
@@ -441,16 +482,19 @@ WALK_SECONDS = 10.0
 
 @pytest.fixture(scope="module")
 def open_loop_rollouts():
-  """One compile: jit(vmap(lax.scan over 1000 policy steps)) for 2 envs,
-  env 0 = the default open-loop trot, env 1 = the same TG at zero intensity.
-  Actions go through the policy interface (action_to_targets), as in the env.
+  """One compile: jit(vmap(lax.scan over 1000 policy steps)) for 4 envs,
+  env 0 = the default open-loop trot, env 1 = the same TG at zero intensity,
+  envs 2 and 3 = the trot steered fully left and right (steering 0.5).
+  Actions go through the policy interface (action_to_targets), as in the env;
+  the config has the steer entry, at zero for envs 0 and 1 (the paper's TG:
+  tested equal to the config without it above).
   """
   grid = GridConfig(size_x=16, size_y=8, cell=0.1)
   heights = grid.flat()
   hfield = encode(grid, heights)
   physics = robot.physics_preset("paper")
   mx = robot.put_model(robot.build_model(grid, physics))
-  config = pmtg.OPEN_LOOP_CONFIG
+  config = dataclasses.replace(pmtg.OPEN_LOOP_CONFIG, steering=0.5)
   steps = int(round(WALK_SECONDS / physics.control_dt))
   trunk = robot.body_ids()["trunk"]
 
@@ -463,6 +507,7 @@ def open_loop_rollouts():
                                                      physics.control_dt)
       data = robot.physics_step(mx, data, hfield, targets, physics)
       record = dict(pos=data.qpos[:3], up_z=data.xmat[trunk][2, 2],
+                    heading=jnp.arctan2(data.xmat[trunk][1, 0], data.xmat[trunk][0, 0]),
                     clearance=robot.trunk_ground_clearance(grid, heights, data),
                     finite=robot.is_finite(data), targets=targets)
       return (data, tg_state), record
@@ -472,8 +517,8 @@ def open_loop_rollouts():
 
   walk = pmtg.make_tg_params(config, **pmtg.OPEN_LOOP_PARAMS)
   stand = walk._replace(intensity=jnp.float32(0.0))
-  actions = jnp.stack([jnp.concatenate([pmtg.encode_tg_params(config, p), jnp.zeros(12)])
-                       for p in (walk, stand)])
+  left, right = (walk._replace(steer=jnp.float32(v)) for v in (1.0, -1.0))
+  actions = jnp.stack([pmtg.tg_action(config, p) for p in (walk, stand, left, right)])
   records = jax.jit(jax.vmap(rollout))(actions)
   records = jax.tree.map(np.asarray, records)
   records["tilt_deg"] = np.degrees(np.arccos(np.clip(records["up_z"], -1.0, 1.0)))
@@ -498,6 +543,24 @@ def test_open_loop_tg_walks_forward_without_falling(open_loop_rollouts):
   # Progress is steady, not one lucky lurch: every 2 s window moves forward.
   window = int(round(2.0 / r["dt"]))
   assert np.all(np.diff(pos[::window, 0]) > 0.1)
+
+
+@pytest.mark.slow
+def test_steer_turns_the_trot_left_and_right_without_falling(open_loop_rollouts):
+  """Full steer (steering 0.5) turns the trot more than 90 degrees each way
+  in 10 s on flat ground at 1 kHz, where the unsteered trot holds its
+  heading to within 30 degrees."""
+  r = open_loop_rollouts
+  turn = np.degrees(np.unwrap(r["heading"], axis=1))
+  turn = turn[:, -1] - turn[:, 0]
+  assert abs(turn[0]) < 30.0                       # straight
+  assert turn[2] > 90.0 and turn[3] < -90.0        # left (steer +1), right (steer -1)
+  assert 0.6 < -turn[3] / turn[2] < 1.6            # the two turns are alike
+  for env in (2, 3):
+    assert r["finite"][env].all() and r["tilt_deg"][env].max() < 30.0
+    assert r["clearance"][env].min() > 0.05
+    # it walks while it turns: not a spin in place
+    assert np.linalg.norm(r["pos"][env][-1, :2] - r["pos"][env][0, :2]) > 0.5
 
 
 @pytest.mark.slow

@@ -153,6 +153,10 @@ def test_bad_settings_raise_before_compiling(tmp_path):
     train.make_config("cpu", num_envs=6, num_minibatches=4)
   with pytest.raises(ValueError, match="num_timesteps"):
     train.make_config("cpu", num_timesteps=1)
+  with pytest.raises(ValueError, match="steering=1.5 is invalid"):
+    train.make_config("cpu", steering=1.5)
+  with pytest.raises(ValueError, match="steering=0.5 is invalid for variant='reactive'"):
+    train.make_config("cpu", "reactive", steering=0.5)
   with pytest.raises(ValueError, match="max_minutes"):
     train.train(CFG, str(tmp_path), max_minutes=0)
   with pytest.raises(ValueError, match="resume.*no checkpoint"):
@@ -173,7 +177,7 @@ def test_cli_help_documents_every_flag(capsys):
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
                "--physics", "--no-background-compile", "--overwrite", "--discount",
-               "--gae-lambda", "--entropy-cost", "--learning-rate"):
+               "--gae-lambda", "--entropy-cost", "--learning-rate", "--steering"):
     assert flag in text
 
 
@@ -238,6 +242,22 @@ def test_config_rebuilds_from_its_recipe():
       cfg.to_json())
   assert again.ppo.learning_rate == 2e-4 and again.checkpoint_every == 5
   assert again.env.reward == cfg.env.reward == train.reward_config("paper")
+
+
+def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkeypatch):
+  from mjx_loco import checkpoint, pmtg
+  cfg = train.make_config("gpu", steering=0.5)
+  assert cfg.env.pmtg.steering == 0.5 and pmtg.action_size(cfg.env.pmtg) == 17
+  assert train.make_config("gpu").env.pmtg.steering == 0.0    # the paper's TG by default
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json())
+  seen = []
+  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
+      "env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880", "--steering", "0.25"])
+  assert seen[0].env.pmtg.steering == 0.25 and ("steering", 0.25) in seen[0].recipe
 
 
 def test_reward_choice():
