@@ -21,7 +21,8 @@ every family.
 
 Writes ``--out`` (JSON: per physics the policy's and the TG's table rows,
 the same episodes grouped by the target's bearing from the start heading
-(``<who>_by_bearing``: ahead, side, behind; ``rollout.BEARING_BINS``),
+(``<who>_by_bearing``: six 60-degree bins, left and right apart;
+``rollout.BEARING_BINS``),
 plus a stamp: revision, device, command, date) and prints a summary.
 """
 
@@ -141,7 +142,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
         print(f"   {who} falls by test (not exclusive): " + ", ".join(
             f"{c} {a[f'fall_{c}_rate']:.3f}" for c in nav_env.FALL_CAUSES), flush=True)
         by = row[who + "_by_bearing"]
-        print(f"   {who} by target bearing (|bearing| bins of 60 deg): " + ", ".join(
+        print(f"   {who} by target bearing (60-degree bins): " + ", ".join(
             f"{g} tcr {by[g]['tcr_mean']:.2f} success {by[g]['success_mean']:.2f} "
             f"fall {by[g]['fall_rate']:.2f} (n {by[g]['n']})" for g in by if g != "all"),
             flush=True)

@@ -226,15 +226,21 @@ TABLE_COLUMNS = ("n", "tcr_mean", "tcr_std", "success_mean", "success_std", "fal
                  "mean_abs_action_change") + tuple(f"fall_{c}_rate" for c in FALL_CAUSES)
 
 
-# |bearing| of the target from the start heading, in bins of 60 degrees:
-# ahead means walk on, side a quarter turn, behind a half turn.
-BEARING_BINS = (("ahead", 0.0, math.pi / 3), ("side", math.pi / 3, 2 * math.pi / 3),
-                ("behind", 2 * math.pi / 3, math.inf))
+# The target's bearing from the start heading (counter-clockwise positive:
+# left), in six bins of 60 degrees: ahead means walk on, left/right a
+# quarter turn, behind a half turn. The sign matters: a policy may have
+# learned to turn one way only.
+BEARING_BINS = (("behind_right", -math.inf, -2 * math.pi / 3),
+                ("right", -2 * math.pi / 3, -math.pi / 3),
+                ("ahead_right", -math.pi / 3, 0.0),
+                ("ahead_left", 0.0, math.pi / 3),
+                ("left", math.pi / 3, 2 * math.pi / 3),
+                ("behind_left", 2 * math.pi / 3, math.inf))
 
 
 def bearing_labels(bearing) -> np.ndarray:
-  """The ``BEARING_BINS`` name of each |bearing| (rad); raises on NaN."""
-  b = np.abs(np.asarray(bearing, np.float64))
+  """The ``BEARING_BINS`` name of each bearing (rad, in [-pi, pi]); raises on NaN."""
+  b = np.asarray(bearing, np.float64)
   if not np.all(np.isfinite(b)):
     raise ValueError("bearing is invalid: accepted are finite angles (rad), got a NaN or inf")
   names = np.array([name for name, _, _ in BEARING_BINS])
@@ -252,10 +258,13 @@ class EvalResult:
 
   def by_bearing(self) -> dict:
     """The table again, grouped by where the target lay from the start
-    heading (``BEARING_BINS`` of |bearing|) instead of by family: whether
-    the policy turns towards targets to its side and behind it, where it
-    walks to those ahead (a group no episode falls in is left out)."""
-    return _table(self.episodes, bearing_labels(self.episodes["bearing"]))
+    heading (``BEARING_BINS``, in that order) instead of by family: whether
+    the policy turns both ways, towards targets beside and behind it (a group
+    no episode falls in is left out)."""
+    labels = bearing_labels(self.episodes["bearing"])
+    order = [name for name, _, _ in BEARING_BINS if name in set(labels.tolist())]
+    table = _table(self.episodes, labels)
+    return {g: table[g] for g in order + ["all"]}
 
   def format(self) -> str:
     head = f"{'group':<16}" + "".join(f"{c:>14}" for c in ("n", "tcr", "success", "fall",

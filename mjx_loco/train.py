@@ -101,10 +101,18 @@ class TrainConfig:
     for name in _LATER_FIELDS:
       if out.get(name) is None:
         out.pop(name, None)
+    for path, default in _LATER_NESTED_DEFAULTS:
+      node = out
+      for key in path[:-1]:
+        node = node.get(key, {})
+      if path[-1] in node and node[path[-1]] == default:
+        node.pop(path[-1])
     return out
 
 
 _LATER_FIELDS = ("eval_physics",)
+# Nested fields added later, left out at their default value (as above).
+_LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0),)
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before

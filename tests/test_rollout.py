@@ -149,22 +149,23 @@ def test_table_gives_each_fall_tests_rate_per_group():
   assert all(table["b"][f"fall_{c}_rate"] == 0.0 for c in E.FALL_CAUSES)
 
 
-def test_bearing_bins_split_targets_ahead_beside_and_behind():
-  deg = np.radians([0.0, -59.0, 60.0, -119.0, 120.0, 179.9, -180.0])
+def test_bearing_bins_split_targets_by_side_and_turn():
+  deg = np.radians([0.0, -59.0, 60.0, -119.0, 120.0, 179.9, -180.0, -0.5])
   np.testing.assert_array_equal(
-      R.bearing_labels(deg), ["ahead", "ahead", "side", "side", "behind", "behind", "behind"])
+      R.bearing_labels(deg), ["ahead_left", "ahead_right", "left", "right", "behind_left",
+                              "behind_left", "behind_right", "ahead_right"])
   with pytest.raises(ValueError, match="bearing"):
     R.bearing_labels([0.0, np.nan])
   n = 4
   eps = {k: np.zeros(n, np.float32) for k in E.EPISODE_METRICS + ("length",)}
   eps["tcr"][:] = [1.0, 0.8, 0.2, 0.0]
-  eps["bearing"] = np.radians([10.0, -30.0, 170.0, -150.0]).astype(np.float32)
+  eps["bearing"] = np.radians([10.0, 30.0, -170.0, -150.0]).astype(np.float32)
   res = R.EvalResult(table=R._table(eps, np.array(["flat"] * n)), episodes=eps,
                      labels=np.array(["flat"] * n))
   by = res.by_bearing()
-  assert list(by) == ["ahead", "behind", "all"]   # no target beside: no row
-  assert by["ahead"]["tcr_mean"] == pytest.approx(0.9)
-  assert by["behind"]["tcr_mean"] == pytest.approx(0.1) and by["behind"]["n"] == 2
+  assert list(by) == ["behind_right", "ahead_left", "all"]   # bin order; empty bins left out
+  assert by["ahead_left"]["tcr_mean"] == pytest.approx(0.9)
+  assert by["behind_right"]["tcr_mean"] == pytest.approx(0.1) and by["behind_right"]["n"] == 2
 
 
 def test_evaluate_is_reproducible_and_policy_dependent(evaluations):

@@ -249,6 +249,9 @@ def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkey
   cfg = train.make_config("gpu", steering=0.5)
   assert cfg.env.pmtg.steering == 0.5 and pmtg.action_size(cfg.env.pmtg) == 17
   assert train.make_config("gpu").env.pmtg.steering == 0.0    # the paper's TG by default
+  # runs written before the field existed keep their fingerprint (and load)
+  assert "steering" not in train.make_config("gpu").to_json()["env"]["pmtg"]
+  assert cfg.to_json()["env"]["pmtg"]["steering"] == 0.5
   recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
   again = train.make_config(**{k: v for k, v in recipe})
   assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
