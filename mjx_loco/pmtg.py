@@ -232,7 +232,7 @@ def initial_tg_state(phase=0.0) -> TGState:
 
 def make_tg_params(config: PMTGConfig = PMTGConfig(), *, frequency: float, intensity: float,
                    walking_height: float, swing_stance_ratio: float,
-                   steer: float = 0.0) -> TGParams:
+                   steer: Optional[float] = None) -> TGParams:
   """Fixed (host-side) TG parameters, checked against the config's ranges.
 
   Raises ValueError naming the field for a value outside its range (e.g. a
@@ -246,11 +246,12 @@ def make_tg_params(config: PMTGConfig = PMTGConfig(), *, frequency: float, inten
     if not (np.all(np.isfinite(arr)) and np.all(arr >= lo) and np.all(arr <= hi)):
       raise ValueError(f"{name}={value!r} is invalid: accepted range is [{lo}, {hi}] "
                        f"(PMTGConfig.{name}_range)")
-  arr = np.asarray(steer, np.float64)
-  if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= 1.0)):
-    raise ValueError(f"steer={steer!r} is invalid: accepted range is [-1, 1]")
-  return TGParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()},
-                  steer=jnp.asarray(steer, jnp.float32))
+  if steer is not None:   # None: straight ahead (the field stays None)
+    arr = np.asarray(steer, np.float64)
+    if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= 1.0)):
+      raise ValueError(f"steer={steer!r} is invalid: accepted range is [-1, 1]")
+    steer = jnp.asarray(steer, jnp.float32)
+  return TGParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()}, steer=steer)
 
 
 # ----------------------------------------------------------------------------
