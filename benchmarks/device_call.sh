@@ -15,6 +15,7 @@
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
+#   RESUME_MINUTES=2.5 bash benchmarks/device_call.sh resume  # a shorter resume
 #   NO_BASELINE=1 bash benchmarks/device_call.sh resume_eval  # the policy's evaluation
 #                                   # alone, so the resume gets 4 minutes (train + it: 10)
 #   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
@@ -109,9 +110,15 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # The budget counts from the loop's start (after the reset: ~85 s on a
   # cold H100 on 2026-12-14), so a cold machine's first call gets 6 minutes,
   # the resume on the warm machine 6.5.
-  start=(--out "$rundir" --minutes 6)
-  [ "$phase" = resume ] && start=(--resume "$rundir" --minutes 6.5)
-  run timeout 520 python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
+  # RESUME_MINUTES=M (resume only): a shorter resume where the session's
+  # device time holds less; its timeout keeps the ~100 s of start-up.
+  start=(--out "$rundir" --minutes 6) limit=520
+  if [ "$phase" = resume ]; then
+    minutes="${RESUME_MINUTES:-6.5}"
+    start=(--resume "$rundir" --minutes "$minutes")
+    [ -n "${RESUME_MINUTES:-}" ] && limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + 110)))")
+  fi
+  run timeout "$limit" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} "${start[@]}" \
     > "$OUT/train.log" 2>&1
   pack_run
