@@ -15,7 +15,7 @@
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
-#   RESUME_MINUTES=2.5 bash benchmarks/device_call.sh resume  # a shorter resume
+#   MINUTES=2.5 bash benchmarks/device_call.sh resume  # a shorter train or resume call
 #   NO_BASELINE=1 bash benchmarks/device_call.sh resume_eval  # the policy's evaluation
 #                                   # alone, so the resume gets 4 minutes (train + it: 10)
 #   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
@@ -110,14 +110,15 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # The budget counts from the loop's start (after the reset: ~85 s on a
   # cold H100 on 2026-12-14), so a cold machine's first call gets 6 minutes,
   # the resume on the warm machine 6.5.
-  # RESUME_MINUTES=M (resume only): a shorter resume where the session's
-  # device time holds less; its timeout keeps the ~100 s of start-up.
-  start=(--out "$rundir" --minutes 6) limit=520
-  if [ "$phase" = resume ]; then
-    minutes="${RESUME_MINUTES:-6.5}"
-    start=(--resume "$rundir" --minutes "$minutes")
-    [ -n "${RESUME_MINUTES:-}" ] && limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + 110)))")
-  fi
+  # MINUTES=M: a shorter call where the session's device time holds less;
+  # its timeout keeps the start-up (before the budget's clock starts: ~160 s
+  # cold for train, ~100 s for a resume).
+  minutes=6 slack=160
+  [ "$phase" = resume ] && minutes=6.5 slack=110
+  minutes="${MINUTES:-$minutes}"
+  limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + $slack)))")
+  start=(--out "$rundir" --minutes "$minutes")
+  [ "$phase" = resume ] && start=(--resume "$rundir" --minutes "$minutes")
   run timeout "$limit" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} "${start[@]}" \
     > "$OUT/train.log" 2>&1

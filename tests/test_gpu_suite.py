@@ -269,13 +269,15 @@ def test_device_call_resume_eval_without_the_baseline_resumes_for_4_minutes(tmp_
   assert "--no-baseline" not in plain[1] and plain[0][plain[0].index("--minutes") + 1] == "3.25"
 
 
-def test_device_call_resume_minutes_sizes_the_resume(tmp_path):
-  proc, pieces = _dry_run("resume", tmp_path / "rm", RESUME_MINUTES="2.5")
-  assert proc.returncode == 0, proc.stderr
-  cmd = pieces[0]
-  assert cmd[cmd.index("--minutes") + 1] == "2.5" and int(cmd[1]) == 2.5 * 60 + 110
-  _, plain = _dry_run("resume", tmp_path / "plain")
-  assert plain[0][plain[0].index("--minutes") + 1] == "6.5" and plain[0][1] == "520"
+def test_device_call_minutes_sizes_the_training_calls(tmp_path):
+  for phase, slack in (("resume", 110), ("train", 160)):
+    proc, pieces = _dry_run(phase, tmp_path / f"m_{phase}", MINUTES="2.5")
+    assert proc.returncode == 0, proc.stderr
+    cmd = pieces[0]
+    assert cmd[cmd.index("--minutes") + 1] == "2.5" and int(cmd[1]) == 2.5 * 60 + slack
+  for phase, minutes in (("resume", "6.5"), ("train", "6")):
+    _, plain = _dry_run(phase, tmp_path / f"plain_{phase}")
+    assert plain[0][plain[0].index("--minutes") + 1] == minutes and plain[0][1] == "520"
 
 
 def test_device_call_training_phases_take_the_variant(tmp_path):
