@@ -116,7 +116,8 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   minutes=6 slack=160
   [ "$phase" = resume ] && minutes=6.5 slack=110
   minutes="${MINUTES:-$minutes}"
-  limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + $slack)))")
+  limit=520
+  [ -n "${MINUTES:-}" ] && limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + $slack)))")
   start=(--out "$rundir" --minutes "$minutes")
   [ "$phase" = resume ] && start=(--resume "$rundir" --minutes "$minutes")
   run timeout "$limit" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
