@@ -170,7 +170,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
                 reward: Optional[str] = None, physics: Optional[str] = None,
-                steering: Optional[float] = None, **ppo_overrides) -> TrainConfig:
+                steering: Optional[float] = None, max_bearing_deg: Optional[float] = None,
+                **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -179,7 +180,9 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   ``paper`` physics (1 kHz) whatever the training physics.
   ``steering``: None or 0 (the paper's TG) or the TG's steer strength k in
   (0, 1] (``pmtg.PMTGConfig.steering``: one more action entry that turns the
-  trot); PMTG variants only."""
+  trot); PMTG variants only.
+  ``max_bearing_deg``: None (the preset's: 60 on cpu, 180 on gpu) or the
+  largest bearing of a target from the start heading, degrees in [0, 180]."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -192,6 +195,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
       raise ValueError(f"physics={physics!r} is invalid: accepted values are {robot.PRESETS}")
   if steering is not None:
     recipe["steering"] = steering
+  if max_bearing_deg is not None:
+    recipe["max_bearing_deg"] = max_bearing_deg
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -246,6 +251,12 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                        "is 0 or None (the reactive policy has no TG to steer)")
     env_cfg = dataclasses.replace(  # PMTGConfig checks the range
         env_cfg, pmtg=dataclasses.replace(env_cfg.pmtg, steering=float(steering)))
+  if max_bearing_deg is not None:
+    if not (isinstance(max_bearing_deg, (int, float)) and 0.0 <= max_bearing_deg <= 180.0):
+      raise ValueError(f"max_bearing_deg={max_bearing_deg!r} is invalid: accepted range is "
+                       "[0, 180] degrees")
+    env_cfg = dataclasses.replace(env_cfg, terrain=dataclasses.replace(
+        env_cfg.terrain, max_bearing=math.radians(max_bearing_deg)))
   if num_envs is not None:
     if not (isinstance(num_envs, int) and num_envs >= 1):
       raise ValueError(f"num_envs={num_envs!r} is invalid: accepted range is [1, inf)")
@@ -672,6 +683,9 @@ def main(argv=None):
                       "lengthens one side's strides by up to k and shortens the other's, so "
                       "the trot turns (not in the paper's TG; 0.5 turns ~18 deg/s at full "
                       "steer). Default: none (the paper's TG); PMTG variants only")
+  p.add_argument("--max-bearing", type=float, default=None, metavar="DEG",
+                 help="targets lie within +-DEG of the start heading, in [0, 180]; default: "
+                      "the preset's (cpu: 60, gpu: 180, any direction)")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -726,7 +740,7 @@ def main(argv=None):
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
-                    **overrides)
+                    args.max_bearing, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -153,6 +153,8 @@ def test_bad_settings_raise_before_compiling(tmp_path):
     train.make_config("cpu", num_envs=6, num_minibatches=4)
   with pytest.raises(ValueError, match="num_timesteps"):
     train.make_config("cpu", num_timesteps=1)
+  with pytest.raises(ValueError, match="max_bearing_deg=200 is invalid"):
+    train.make_config("cpu", max_bearing_deg=200)
   with pytest.raises(ValueError, match="steering=1.5 is invalid"):
     train.make_config("cpu", steering=1.5)
   with pytest.raises(ValueError, match="steering=0.5 is invalid for variant='reactive'"):
@@ -177,7 +179,7 @@ def test_cli_help_documents_every_flag(capsys):
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
                "--physics", "--no-background-compile", "--overwrite", "--discount",
-               "--gae-lambda", "--entropy-cost", "--learning-rate", "--steering"):
+               "--gae-lambda", "--entropy-cost", "--learning-rate", "--steering", "--max-bearing"):
     assert flag in text
 
 
@@ -261,6 +263,9 @@ def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkey
       "env_steps": 0, "out_dir": "x"})
   train.main(["--steps", "122880", "--steering", "0.25"])
   assert seen[0].env.pmtg.steering == 0.25 and ("steering", 0.25) in seen[0].recipe
+  train.main(["--steps", "122880", "--max-bearing", "180"])
+  assert seen[1].env.terrain.max_bearing == pytest.approx(np.pi)
+  assert train.make_config("cpu").env.terrain.max_bearing == pytest.approx(np.pi / 3)
 
 
 def test_reward_choice():
