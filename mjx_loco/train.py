@@ -681,8 +681,9 @@ def main(argv=None):
   p.add_argument("--steering", type=float, default=None,
                  help="the TG's steer strength k in [0, 1]: one more action entry that "
                       "lengthens one side's strides by up to k and shortens the other's, so "
-                      "the trot turns (not in the paper's TG; 0.5 turns ~18 deg/s at full "
-                      "steer). Default: none (the paper's TG); PMTG variants only")
+                      "the trot turns (not in the paper's TG; at 0.5 and full steer the "
+                      "open-loop trot turns over 90 deg in 10 s either way, tests/test_pmtg.py). "
+                      "Default: none (the paper's TG); PMTG variants only")
   p.add_argument("--max-bearing", type=float, default=None, metavar="DEG",
                  help="targets lie within +-DEG of the start heading, in [0, 180]; default: "
                       "the preset's (cpu: 60, gpu: 180, any direction)")
