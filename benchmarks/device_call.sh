@@ -68,14 +68,14 @@ rundir=runs/g10
 [ "$variant" = full ] || rundir="runs/g10_$variant"
 # DISCOUNT: PPO's discount for the training phases (train --discount), in a
 # run directory of its own; unset: the preset's 0.99.
-ppo_flags=()
+train_flags=()
 if [ -n "${DISCOUNT:-}" ]; then
-  ppo_flags=(--discount "$DISCOUNT")
+  train_flags=(--discount "$DISCOUNT")
   rundir="${rundir}_d$DISCOUNT"
 fi
 # STEERING: the TG's steer strength (train --steering), likewise.
 if [ -n "${STEERING:-}" ]; then
-  ppo_flags+=(--steering "$STEERING")
+  train_flags+=(--steering "$STEERING")
   rundir="${rundir}_s$STEERING"
 fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
@@ -121,7 +121,7 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   start=(--out "$rundir" --minutes "$minutes")
   [ "$phase" = resume ] && start=(--resume "$rundir" --minutes "$minutes")
   run timeout "$limit" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
-    --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} "${start[@]}" \
+    --steps 150000000 --no-eval --no-progress ${train_flags[@]+"${train_flags[@]}"} "${start[@]}" \
     > "$OUT/train.log" 2>&1
   pack_run
 elif [ "$phase" = resume_eval ]; then
@@ -139,7 +139,7 @@ elif [ "$phase" = resume_eval ]; then
     minutes=4 resume_s=345 eval_s=235 eval_flags=(--no-baseline)
   fi
   run timeout "$resume_s" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
-    --steps 150000000 --no-eval --no-progress ${ppo_flags[@]+"${ppo_flags[@]}"} \
+    --steps 150000000 --no-eval --no-progress ${train_flags[@]+"${train_flags[@]}"} \
     --resume "$rundir" --minutes "$minutes" > "$OUT/train.log" 2>&1
   pack_run
   run timeout "$eval_s" python experiments/physics_transfer.py "$rundir" --physics paper \
