@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -50,9 +49,6 @@ def measure(run_dir: str, families: Sequence[str], envs_per_family: int,
   if physics is not None and robot.physics_preset(physics) != run.cfg.env.physics:
     env = nav_env.NavEnv(dataclasses.replace(run.cfg.env, physics=robot.physics_preset(physics)))
   key = jax.random.PRNGKey(run.cfg.seed + 1)
-  tasks, labels = rollout.evaluation_tasks(env, jax.random.split(key)[0], envs_per_family,
-                                           families)
-  d0 = np.asarray(tasks.d0)
   who = {"policy": (run.policy, params, True)}
   if baseline:
     tg, tg_params = rollout.open_loop_policy(env)
@@ -65,7 +61,7 @@ def measure(run_dir: str, families: Sequence[str], envs_per_family: int,
                            verbose=False)
     e = res.episodes
     episodes = [dict(family=str(res.labels[i]), bearing_deg=round(float(np.degrees(e["bearing"][i])), 2),
-                     d0=round(float(d0[i]), 3),
+                     d0=round(float(e["d0"][i]), 3),
                      **{k: float(e[k][i]) for k in EPISODE_KEYS})
                 for i in range(len(res.labels))]
     out[name] = {"episodes": episodes, "by_bearing": res.by_bearing(), "table": res.table,
@@ -108,11 +104,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
         f"{g} tcr {r['tcr_mean']:.2f} success {r['success_mean']:.2f} fall {r['fall_rate']:.2f} "
         f"(n {r['n']})" for g, r in row["by_bearing"].items()), flush=True)
   report = {"run_dir": args.run_dir, "families": families, "rows": rows,
-            "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
-                      "argv": list(argv or sys.argv[1:]), "date": tables._now()}}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(report, f, indent=1, default=float)
+            "stamp": tables.script_stamp(argv)}
+  tables.write_report(args.out, report)
   return report
 
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 from typing import Optional, Sequence
@@ -147,12 +146,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
             f"fall {by[g]['fall_rate']:.2f} (n {by[g]['n']})" for g in by if g != "all"),
             flush=True)
   report = {"run_dir": args.run_dir, "preset": args.preset, "rows": rows,
-            "stamp": {"revision": tables.git_revision(), "device_kind": tables.device_kind(),
-                      "command": list(sys.argv), "argv": list(argv or sys.argv[1:]),
-                      "date": tables._now()}}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(report, f, indent=1, default=float)
+            "stamp": tables.script_stamp(argv)}
+  tables.write_report(args.out, report)
   return report
 
 

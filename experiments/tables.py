@@ -457,6 +457,19 @@ def episodes_by_scene(res) -> dict:
           for s in SCENES}
 
 
+def script_stamp(argv) -> dict:
+  """How a script's JSON came about: revision, device, command line, date."""
+  return {"revision": git_revision(), "device_kind": device_kind(), "command": list(sys.argv),
+          "argv": list(argv or sys.argv[1:]), "date": _now()}
+
+
+def write_report(path: Optional[str], report: dict) -> None:
+  """``report`` as indented JSON at ``path`` (nothing for None)."""
+  if path:
+    with open(path, "w") as f:
+      json.dump(report, f, indent=1, default=float)
+
+
 def _hash(obj) -> str:
   return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 

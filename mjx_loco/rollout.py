@@ -418,9 +418,10 @@ def evaluate(env: NavEnv, policy: Policy, params, key: jax.Array, envs_per_famil
     raise RuntimeError("evaluate: some episodes did not end within max_steps (bug: the step "
                        "cap truncates every episode)")
   episodes = {k: np.asarray(v) for k, v in latched.items()}
-  # the task's target bearing (rad, from the start heading; host side: the
-  # compiled evaluation is unchanged) for ``EvalResult.by_bearing``
+  # the task's target bearing (rad, from the start heading) and d_0 (m),
+  # host side (the compiled evaluation is unchanged): ``EvalResult.by_bearing``
   episodes["bearing"] = np.asarray(jax.device_get(tasks.bearing), np.float32)
+  episodes["d0"] = np.asarray(jax.device_get(tasks.d0), np.float32)
   result = EvalResult(table=_table(episodes, labels), episodes=episodes, labels=labels)
   if verbose:
     print(result.format())

@@ -37,6 +37,7 @@ def test_episodes_carry_their_tasks_bearing_and_group_by_it(tmp_path):
   assert "open_loop_tg" not in report["rows"]
   eps = row["episodes"]
   assert len(eps) == 3 and all(e["family"] == "flat" for e in eps)
+  assert all(e["d0"] > 0 for e in eps)   # the task's d_0, from the evaluation itself
   # the CPU preset draws targets within +-60 degrees of the start heading
   bearings = np.array([e["bearing_deg"] for e in eps])
   assert np.all(np.abs(bearings) <= 60.0)
