@@ -59,6 +59,9 @@ class PPOConfig:
   max_grad_norm: float = 1.0
   normalize_advantage: bool = True
   vf_loss_coefficient: float = 0.5
+  # Weight of the mirror symmetry loss on the policy mean (``symmetry``
+  # module; Yu et al. 2018). 0: off, PPO's loss alone (Brax's).
+  symmetry_cost: float = 0.0
 
   def __post_init__(self):
     for name in ("num_envs", "unroll_length", "num_minibatches", "num_updates_per_batch"):
@@ -76,8 +79,10 @@ class PPOConfig:
       v = getattr(self, name)
       if not v > 0:
         raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, inf)")
-    if self.entropy_cost < 0:
-      raise ValueError(f"entropy_cost={self.entropy_cost!r} is invalid: accepted range is [0, inf)")
+    for name in ("entropy_cost", "symmetry_cost"):
+      v = getattr(self, name)
+      if not (isinstance(v, (int, float)) and v >= 0):
+        raise ValueError(f"{name}={v!r} is invalid: accepted range is [0, inf)")
 
   @property
   def steps_per_iteration(self) -> int:
@@ -101,13 +106,20 @@ class Trainer:
   """Compiled pieces of PPO for one environment and one config.
 
   ``env`` is a *wrapped* batched training env (its reset takes a batch of
-  keys, and its states carry ``info['truncation']``).
+  keys, and its states carry ``info['truncation']``). ``mirror``: the pair
+  (observation mirror, action mirror) of the task's left-right symmetry
+  (``symmetry.observation_mirror(env)``, ``functools.partial(
+  symmetry.mirror_action, pmtg_config)``), needed by ``cfg.symmetry_cost > 0``.
   """
 
   def __init__(self, env, cfg: PPOConfig, net_cfg: networks.NetworkConfig,
                observation_size: Mapping[str, tuple], action_size: int,
-               extra_fields: Tuple[str, ...] = ("truncation",)):
+               extra_fields: Tuple[str, ...] = ("truncation",),
+               mirror: Optional[Tuple[Callable, Callable]] = None):
     compat.install()
+    if cfg.symmetry_cost > 0 and mirror is None:
+      raise ValueError(f"symmetry_cost={cfg.symmetry_cost!r} is invalid without a mirror: "
+                       "accepted is 0, or pass mirror=(observation mirror, action mirror)")
     self.env, self.cfg, self.net_cfg = env, cfg, net_cfg
     self.devices = jax.local_devices()
     self.num_devices = len(self.devices)
@@ -133,6 +145,9 @@ class Trainer:
         discounting=cfg.discounting, reward_scaling=cfg.reward_scaling,
         gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon,
         normalize_advantage=cfg.normalize_advantage, vf_coefficient=cfg.vf_loss_coefficient)
+    if cfg.symmetry_cost > 0:
+      loss_fn = functools.partial(_with_symmetry_loss, loss_fn, self.network.policy_network,
+                                  cfg.symmetry_cost, *mirror)
     self._loss_and_grad = gradients.loss_and_pgrad(loss_fn, pmap_axis_name=AXIS, has_aux=True)
     self._pmapped_iteration = jax.pmap(self._iteration, axis_name=AXIS, donate_argnums=(0, 1))
     self.reset = jax.pmap(env.reset, axis_name=AXIS)
@@ -286,6 +301,30 @@ class Trainer:
     new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
                               env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
     return new_state, env_state, metrics
+
+
+def symmetry_error(policy_network, normalizer_params, policy_params, obs, mirror_obs,
+                   mirror_act) -> jax.Array:
+  """Mean over the batch of |mu(s) - M_a(mu(M_s(s)))|^2 (summed over the
+  action entries): how far the policy mean (before tanh) is from mirror
+  symmetric on these observations. 0 for a symmetric policy."""
+  logits = policy_network.apply(normalizer_params, policy_params, obs)
+  mirrored = policy_network.apply(normalizer_params, policy_params, mirror_obs(obs))
+  half = logits.shape[-1] // 2  # NormalTanhDistribution: (loc, scale) halves
+  diff = logits[..., :half] - mirror_act(mirrored[..., :half])
+  return jnp.mean(jnp.sum(jnp.square(diff), axis=-1))
+
+
+def _with_symmetry_loss(ppo_loss, policy_network, cost, mirror_obs, mirror_act, params,
+                        normalizer_params, data, rng):
+  """PPO's loss plus ``cost`` x ``symmetry_error`` on the batch's
+  observations (gradients through both the state and its mirror, as Yu et
+  al. 2018's mirror symmetry loss)."""
+  loss, metrics = ppo_loss(params, normalizer_params, data, rng)
+  error = symmetry_error(policy_network, normalizer_params, params.policy, data.observation,
+                         mirror_obs, mirror_act)
+  loss = loss + cost * error
+  return loss, {**metrics, "total_loss": loss, "symmetry_error": error}
 
 
 # One worker: the ahead-of-time compilations of iterations run one at a

@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, robot, terrain
+from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, robot, symmetry, terrain
 from mjx_loco import env as nav_env
 
 PRESETS = ("cpu", "gpu")
@@ -112,7 +112,7 @@ class TrainConfig:
 
 _LATER_FIELDS = ("eval_physics",)
 # Nested fields added later, left out at their default value (as above).
-_LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0),)
+_LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0))
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -262,6 +262,9 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
       raise ValueError(f"num_envs={num_envs!r} is invalid: accepted range is [1, inf)")
     ppo_overrides["num_envs"] = num_envs
   ppo_cfg = dataclasses.replace(ppo_cfg, **ppo_overrides)
+  if ppo_cfg.symmetry_cost > 0:  # a task without a mirror is refused here, not at compile
+    symmetry.action_mirror(env_cfg.pmtg)
+    symmetry.lidar_mirror(env_cfg.lidar)
   return TrainConfig(env=env_cfg, net=net_cfg, ppo=ppo_cfg,
                      num_timesteps=num_timesteps or steps, seed=seed,
                      checkpoint_every=ckpt if checkpoint_every is None else checkpoint_every,
@@ -291,9 +294,13 @@ class Run:
     self.env = nav_env.NavEnv(cfg.env)
     # every device steps its own batch: the sequential schedule counts them all
     self.train_env = nav_env.wrap_for_training(self.env, replicas=jax.device_count())
+    mirror = None
+    if cfg.ppo.symmetry_cost > 0:
+      mirror = (symmetry.observation_mirror(self.env),
+                functools.partial(symmetry.mirror_action, cfg.env.pmtg))
     self.trainer = ppo.Trainer(
         self.train_env, cfg.ppo, cfg.net, self.env.observation_size, self.env.action_size,
-        extra_fields=("truncation", "episode_done", "episode_metrics"))
+        extra_fields=("truncation", "episode_done", "episode_metrics"), mirror=mirror)
 
     from mjx_loco import rollout
     # one policy object per run: the rollout API caches its compilations by it
@@ -710,6 +717,11 @@ def main(argv=None):
                  help="GAE's lambda, in (0, 1] (default 0.95)")
   p.add_argument("--entropy-cost", type=float, default=None,
                  help="weight of the entropy bonus in PPO's loss, >= 0 (default 1e-3)")
+  p.add_argument("--symmetry-cost", type=float, default=None,
+                 help="weight of the mirror symmetry loss, >= 0: the policy's mean action in "
+                      "the left-right mirrored state is pulled towards the mirror of its mean "
+                      "action (Yu et al. 2018; mjx_loco/symmetry.py). Default 0 (off: PPO's "
+                      "loss alone)")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
   p.add_argument("--minutes", type=float, default=None,
                  help="wall-clock budget of this call's training loop: when spent, end early "
@@ -737,7 +749,8 @@ def main(argv=None):
                                  ("learning_rate", args.learning_rate),
                                  ("discounting", args.discount),
                                  ("gae_lambda", args.gae_lambda),
-                                 ("entropy_cost", args.entropy_cost)) if v is not None}
+                                 ("entropy_cost", args.entropy_cost),
+                                 ("symmetry_cost", args.symmetry_cost)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
