@@ -22,6 +22,8 @@
 #                                   # in runs/g10[_<variant>]_d<discount>
 #   STEERING=0.5 bash benchmarks/device_call.sh train  # the TG's steer entry (train
 #                                   # --steering), in runs/g10[_<variant>][_d<g>]_s<k>
+#   SYMMETRY=1 bash benchmarks/device_call.sh train  # the mirror symmetry loss (train
+#                                   # --symmetry-cost), in runs/g10[...][_s<k>]_m<w>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -77,6 +79,11 @@ fi
 if [ -n "${STEERING:-}" ]; then
   train_flags+=(--steering "$STEERING")
   rundir="${rundir}_s$STEERING"
+fi
+# SYMMETRY: the mirror symmetry loss's weight (train --symmetry-cost), likewise.
+if [ -n "${SYMMETRY:-}" ]; then
+  train_flags+=(--symmetry-cost "$SYMMETRY")
+  rundir="${rundir}_m$SYMMETRY"
 fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
