@@ -179,7 +179,8 @@ def test_cli_help_documents_every_flag(capsys):
   for flag in ("--preset", "--variant", "--envs", "--steps", "--seed", "--families", "--out",
                "--resume", "--distributed", "--minutes", "--reward", "--no-eval-start",
                "--physics", "--no-background-compile", "--overwrite", "--discount",
-               "--gae-lambda", "--entropy-cost", "--learning-rate", "--steering", "--max-bearing"):
+               "--gae-lambda", "--entropy-cost", "--learning-rate", "--steering", "--max-bearing",
+               "--symmetry-cost"):
     assert flag in text
 
 
@@ -196,20 +197,22 @@ def test_cli_passes_the_background_compile_and_overwrite_choices(monkeypatch):
 
 
 def test_cli_ppo_flags_reach_the_config_or_raise(monkeypatch):
-  """``--discount``, ``--gae-lambda`` and ``--entropy-cost`` set PPO's
+  """``--discount``, ``--gae-lambda``, ``--entropy-cost`` and ``--symmetry-cost`` set PPO's
   fields (and the recipe a resume checks); bad values raise before anything
   compiles."""
   seen = []
   monkeypatch.setattr(train, "train", lambda cfg, *a, **k: seen.append(cfg) or {
       "env_steps": 0, "out_dir": "x"})
   train.main(["--steps", "122880", "--discount", "0.995", "--gae-lambda", "0.9",
-              "--entropy-cost", "0.01"])
+              "--entropy-cost", "0.01", "--symmetry-cost", "0.5"])
   ppo_cfg = seen[0].ppo
   assert (ppo_cfg.discounting, ppo_cfg.gae_lambda, ppo_cfg.entropy_cost) == (0.995, 0.9, 0.01)
-  assert ("discounting", 0.995) in seen[0].recipe
+  assert ppo_cfg.symmetry_cost == 0.5
+  assert ("discounting", 0.995) in seen[0].recipe and ("symmetry_cost", 0.5) in seen[0].recipe
   for flag, value, field in (("--discount", "1.5", "discounting"),
                              ("--gae-lambda", "0", "gae_lambda"),
-                             ("--entropy-cost", "-1", "entropy_cost")):
+                             ("--entropy-cost", "-1", "entropy_cost"),
+                             ("--symmetry-cost", "-0.5", "symmetry_cost")):
     with pytest.raises(ValueError, match=f"{field}=.* is invalid"):
       train.main(["--steps", "122880", flag, value])
 
