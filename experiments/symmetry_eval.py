@@ -40,7 +40,7 @@ def measure(run_dir: str, envs: int, steps: int) -> dict:
   import jax
   import jax.numpy as jnp
   import numpy as np
-  from mjx_loco import pmtg, rollout, symmetry, train
+  from mjx_loco import pmtg, ppo, robot, rollout, symmetry, train
   run, params = train.load_policy(run_dir)
   env = run.env
   t0 = time.perf_counter()
@@ -55,17 +55,13 @@ def measure(run_dir: str, envs: int, steps: int) -> dict:
 
   @jax.jit
   def diffs(obs):
-    logits = network.apply(normalizer, policy, obs)
-    mirrored = network.apply(normalizer, policy, mirror_obs(obs))
-    half = logits.shape[-1] // 2
-    mu, mu_m = logits[..., :half], mirror_act(mirrored[..., :half])
+    mu, mu_m = ppo.mirror_means(network, normalizer, policy, obs, mirror_obs, mirror_act)
     return mu - mu_m, jnp.tanh(mu) - jnp.tanh(mu_m)
 
   d, d_tanh = (np.asarray(x, np.float64) for x in diffs(obs))
   sq = d.reshape(-1, d.shape[-1]) ** 2
-  parts = {}
   if pc.action_mode == "pmtg":
-    k, j = pmtg.NUM_TG_PARAMS, pmtg.NUM_TG_PARAMS + 12
+    k, j = pmtg.NUM_TG_PARAMS, pmtg.NUM_TG_PARAMS + robot.NUM_JOINTS
     parts = {"tg_params": sq[:, :k], "residuals": sq[:, k:j]}
     if pmtg.num_steer_entries(pc):
       parts["steer"] = sq[:, j:]

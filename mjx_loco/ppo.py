@@ -303,16 +303,24 @@ class Trainer:
     return new_state, env_state, metrics
 
 
+def mirror_means(policy_network, normalizer_params, policy_params, obs, mirror_obs, mirror_act):
+  """(mu(s), M_a(mu(M_s(s)))): the policy's mean action (before tanh) in each
+  state, and the mirror of its mean action in the mirrored state. The two
+  are equal for a mirror-symmetric policy."""
+  logits = policy_network.apply(normalizer_params, policy_params, obs)
+  mirrored = policy_network.apply(normalizer_params, policy_params, mirror_obs(obs))
+  half = logits.shape[-1] // 2  # NormalTanhDistribution: (loc, scale) halves
+  return logits[..., :half], mirror_act(mirrored[..., :half])
+
+
 def symmetry_error(policy_network, normalizer_params, policy_params, obs, mirror_obs,
                    mirror_act) -> jax.Array:
   """Mean over the batch of |mu(s) - M_a(mu(M_s(s)))|^2 (summed over the
   action entries): how far the policy mean (before tanh) is from mirror
   symmetric on these observations. 0 for a symmetric policy."""
-  logits = policy_network.apply(normalizer_params, policy_params, obs)
-  mirrored = policy_network.apply(normalizer_params, policy_params, mirror_obs(obs))
-  half = logits.shape[-1] // 2  # NormalTanhDistribution: (loc, scale) halves
-  diff = logits[..., :half] - mirror_act(mirrored[..., :half])
-  return jnp.mean(jnp.sum(jnp.square(diff), axis=-1))
+  mu, mu_mirror = mirror_means(policy_network, normalizer_params, policy_params, obs,
+                               mirror_obs, mirror_act)
+  return jnp.mean(jnp.sum(jnp.square(mu - mu_mirror), axis=-1))
 
 
 def _with_symmetry_loss(ppo_loss, policy_network, cost, mirror_obs, mirror_act, params,
