@@ -4,6 +4,8 @@
 - The persistent JAX compilation cache, on by default in ``.jax_cache/tests``
   (``MJX_LOCO_JAX_CACHE=DIR`` moves it, ``MJX_LOCO_JAX_CACHE=`` turns it off).
 - Compiled code is released after every test module (see below).
+- XLA's optimisation passes are off unless benchmarks are being timed
+  (``--benchmark-enable``) or ``MJX_LOCO_TEST_OPTIMIZE=1`` (see below).
 
 MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
 functions are shared *within* a module through module fixtures and
@@ -52,6 +54,35 @@ def _count_cache_saving(event, duration_secs, **_):
 
 jax.monitoring.register_event_listener(_count_cache_event)
 jax.monitoring.register_event_duration_secs_listener(_count_cache_saving)
+
+
+# Why: on CI's 2 cold cores compiling is most of the suite's time (the
+# Table II smoke fixture: 361 of its 739 s in XLA's backend compile), while
+# the tests run tiny batches for a few steps. JAX's
+# ``jax_disable_most_optimizations`` (XLA backend optimisation level 0, no
+# expensive LLVM passes) compiles about a third faster (a cold
+# tests/test_env.py::test_observation_keys_shapes_and_content: 210 s -> 149 s)
+# and computes the same functions; it is part of the compile options, so the
+# persistent cache keeps its executables apart from optimised ones. Timed
+# benchmarks (``--benchmark-enable``) keep XLA's full optimisation, as does
+# MJX_LOCO_TEST_OPTIMIZE=1. The environment variable reaches the
+# subprocesses some tests start (train CLI, isolated sizes).
+OPTIMIZE_ENV_VAR = "MJX_LOCO_TEST_OPTIMIZE"
+_XLA_OPTIMIZED = {"on": True}
+
+
+def pytest_configure(config):
+  timed = bool(config.getoption("benchmark_enable", default=False))
+  if timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0"):
+    return
+  os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
+  jax.config.update("jax_disable_most_optimizations", True)
+  _XLA_OPTIMIZED["on"] = False
+
+
+def pytest_report_header(config):
+  level = "on" if _XLA_OPTIMIZED["on"] else "off"
+  return f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)"
 
 
 def pytest_sessionfinish(session):
