@@ -58,31 +58,58 @@ jax.monitoring.register_event_duration_secs_listener(_count_cache_saving)
 
 # Why: on CI's 2 cold cores compiling is most of the suite's time (the
 # Table II smoke fixture: 361 of its 739 s in XLA's backend compile), while
-# the tests run tiny batches for a few steps. JAX's
+# most tests run tiny batches for a few steps. JAX's
 # ``jax_disable_most_optimizations`` (XLA backend optimisation level 0, no
 # expensive LLVM passes) compiles about a third faster (a cold
-# tests/test_env.py::test_observation_keys_shapes_and_content: 210 s -> 149 s)
-# and computes the same functions; it is part of the compile options, so the
-# persistent cache keeps its executables apart from optimised ones. Timed
-# benchmarks (``--benchmark-enable``) keep XLA's full optimisation, as does
-# MJX_LOCO_TEST_OPTIMIZE=1. The environment variable reaches the
-# subprocesses some tests start (train CLI, isolated sizes).
+# tests/test_env.py::test_observation_keys_shapes_and_content: 210 s -> 149 s;
+# the suite's pytest time 5310 -> 3927 CPU-s, 2026-12-20). It is part of the
+# compile options, so the persistent cache keeps its executables apart from
+# optimised ones.
+# Two kinds of module keep XLA's full optimisation (``pytestmark =
+# pytest.mark.xla_optimized``): those whose assertions depend on float
+# rounding as users' optimised programs round (tests/test_lidar.py: the
+# heightfield caster against mj_ray at grazing and vertex rays, where level
+# 0's arithmetic flips a few dozen answers), and those that run long enough
+# that slower code costs more than compiling saves (tests/test_terrain.py:
+# 299 -> 447 s at level 0). Timed benchmarks (``--benchmark-enable``) and
+# MJX_LOCO_TEST_OPTIMIZE=1 keep it everywhere. The environment variable
+# reaches the subprocesses tests start (train CLI, isolated sizes).
 OPTIMIZE_ENV_VAR = "MJX_LOCO_TEST_OPTIMIZE"
-_XLA_OPTIMIZED = {"on": True}
+_XLA = {"optimize_all": True}
+
+
+def _set_xla_optimisation(on: bool):
+  jax.config.update("jax_disable_most_optimizations", not on)
+  if on:
+    os.environ.pop("JAX_DISABLE_MOST_OPTIMIZATIONS", None)
+  else:
+    os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
 
 
 def pytest_configure(config):
+  config.addinivalue_line(
+      "markers", "xla_optimized: this module compiles with XLA's full optimisation (its "
+      "assertions depend on optimised rounding, or it runs long enough to need fast code)")
   timed = bool(config.getoption("benchmark_enable", default=False))
-  if timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0"):
-    return
-  os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
-  jax.config.update("jax_disable_most_optimizations", True)
-  _XLA_OPTIMIZED["on"] = False
+  _XLA["optimize_all"] = timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0")
+  _set_xla_optimisation(_XLA["optimize_all"])
 
 
 def pytest_report_header(config):
-  level = "on" if _XLA_OPTIMIZED["on"] else "off"
+  level = ("on everywhere" if _XLA["optimize_all"] else
+           "off except in modules marked xla_optimized")
   return f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)"
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _xla_optimisation(request):
+  """Per module: XLA's full optimisation where marked (or everywhere), else
+  level 0. Compiled code is dropped between modules (below), so no
+  executable crosses from one setting to the other."""
+  on = _XLA["optimize_all"] or request.node.get_closest_marker("xla_optimized") is not None
+  _set_xla_optimisation(on)
+  yield
+  _set_xla_optimisation(_XLA["optimize_all"])
 
 
 def pytest_sessionfinish(session):

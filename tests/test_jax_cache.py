@@ -26,3 +26,12 @@ def test_the_suite_runs_with_the_cache_on_unless_turned_off():
   if directory:
     assert jax.config.jax_compilation_cache_dir == directory
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 1.0
+
+
+def test_unmarked_modules_compile_without_xla_optimisation():
+  """Root conftest.py: level 0 here (unless the whole run keeps full
+  optimisation), for this process and the subprocesses tests start."""
+  import conftest
+  off = not conftest._XLA["optimize_all"]
+  assert jax.config.values["jax_disable_most_optimizations"] is off
+  assert (os.environ.get("JAX_DISABLE_MOST_OPTIMIZATIONS") == "1") is off

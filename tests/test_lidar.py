@@ -11,6 +11,7 @@ fixtures: every jitted caster is compiled once for one padded shape.
 
 import dataclasses
 import math
+import os
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +24,15 @@ from mujoco import mjx
 from mjx_loco import lidar, robot
 from mjx_loco import terrain as terrain_lib
 from mjx_loco.heightfield import GridConfig, encode, height_at
+
+# Full XLA optimisation (root conftest.py): the mj_ray agreement tests check
+# rounding at grazing and vertex rays as users' optimised programs round.
+pytestmark = pytest.mark.xla_optimized
+
+
+def test_this_module_compiles_with_full_xla_optimisation():
+  assert jax.config.values["jax_disable_most_optimizations"] is False
+  assert "JAX_DISABLE_MOST_OPTIMIZATIONS" not in os.environ
 
 # ----------------------------------------------------------------------------
 # Terrains and the C reference

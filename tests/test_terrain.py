@@ -20,6 +20,10 @@ from mjx_loco import robot
 from mjx_loco import terrain as T
 from mjx_loco.heightfield import GridConfig, height_at
 
+# Full XLA optimisation (root conftest.py): the 1024-env generation and path
+# checks run long enough that level-0 code costs more than compiling saves.
+pytestmark = pytest.mark.xla_optimized
+
 B = T.Bounds
 CFG = T.TerrainConfig()  # the default grid and bounds
 GRID = CFG.grid
