@@ -56,26 +56,29 @@ jax.monitoring.register_event_listener(_count_cache_event)
 jax.monitoring.register_event_duration_secs_listener(_count_cache_saving)
 
 
-# Why: on CI's 2 cold cores compiling is most of the suite's time (the
-# Table II smoke fixture: 361 of its 739 s in XLA's backend compile), while
+# Why: on CI's 2 cold cores compiling is most of the suite's time, while
 # most tests run tiny batches for a few steps. JAX's
 # ``jax_disable_most_optimizations`` (XLA backend optimisation level 0, no
-# expensive LLVM passes) compiles about a third faster (a cold
-# tests/test_env.py::test_observation_keys_shapes_and_content: 210 s -> 149 s;
-# the suite's pytest time 5310 -> 3927 CPU-s, 2026-12-20). It is part of the
-# compile options, so the persistent cache keeps its executables apart from
-# optimised ones.
+# expensive LLVM passes) compiles about a third faster: a cold
+# tests/test_env.py::test_observation_keys_shapes_and_content took 210 s with
+# MJX_LOCO_TEST_OPTIMIZE=1 and 149 s without; the suite's summed test
+# durations (``--durations=0``, every module at level 0) fell from 5310 s to
+# 3927 s (2026-12-20). It is part of the compile options, so the persistent
+# cache keeps its executables apart from optimised ones.
 # Two kinds of module keep XLA's full optimisation (``pytestmark =
 # pytest.mark.xla_optimized``): those whose assertions depend on float
 # rounding as users' optimised programs round (tests/test_lidar.py: the
 # heightfield caster against mj_ray at grazing and vertex rays, where level
 # 0's arithmetic flips a few dozen answers), and those that run long enough
 # that slower code costs more than compiling saves (tests/test_terrain.py:
-# 299 -> 447 s at level 0). Timed benchmarks (``--benchmark-enable``) and
-# MJX_LOCO_TEST_OPTIMIZE=1 keep it everywhere. The environment variable
-# reaches the subprocesses tests start (train CLI, isolated sizes).
+# 299 s -> 447 s of summed durations at level 0). Timed benchmarks
+# (``--benchmark-enable``) and MJX_LOCO_TEST_OPTIMIZE=1 keep it everywhere.
+# The environment variable reaches the subprocesses tests start (train CLI,
+# isolated sizes).
 OPTIMIZE_ENV_VAR = "MJX_LOCO_TEST_OPTIMIZE"
-_XLA = {"optimize_all": True}
+# The run's choice lives on pytest's config object, where tests read it too
+# (``import conftest`` in a test can find benchmarks/conftest.py instead).
+OPTIMIZE_ALL_ATTR = "mjx_loco_xla_optimize_all"
 
 
 def _set_xla_optimisation(on: bool):
@@ -91,12 +94,13 @@ def pytest_configure(config):
       "markers", "xla_optimized: this module compiles with XLA's full optimisation (its "
       "assertions depend on optimised rounding, or it runs long enough to need fast code)")
   timed = bool(config.getoption("benchmark_enable", default=False))
-  _XLA["optimize_all"] = timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0")
-  _set_xla_optimisation(_XLA["optimize_all"])
+  optimize_all = timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0")
+  setattr(config, OPTIMIZE_ALL_ATTR, optimize_all)
+  _set_xla_optimisation(optimize_all)
 
 
 def pytest_report_header(config):
-  level = ("on everywhere" if _XLA["optimize_all"] else
+  level = ("on everywhere" if getattr(config, OPTIMIZE_ALL_ATTR) else
            "off except in modules marked xla_optimized")
   return f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)"
 
@@ -106,10 +110,10 @@ def _xla_optimisation(request):
   """Per module: XLA's full optimisation where marked (or everywhere), else
   level 0. Compiled code is dropped between modules (below), so no
   executable crosses from one setting to the other."""
-  on = _XLA["optimize_all"] or request.node.get_closest_marker("xla_optimized") is not None
-  _set_xla_optimisation(on)
+  optimize_all = getattr(request.config, OPTIMIZE_ALL_ATTR)
+  _set_xla_optimisation(optimize_all or request.node.get_closest_marker("xla_optimized") is not None)
   yield
-  _set_xla_optimisation(_XLA["optimize_all"])
+  _set_xla_optimisation(optimize_all)
 
 
 def pytest_sessionfinish(session):

@@ -30,11 +30,14 @@ def test_the_suite_runs_with_the_cache_on_unless_turned_off():
 
 def test_unmarked_modules_compile_without_xla_optimisation(request):
   """Root conftest.py: level 0 here (unless the whole run keeps full
-  optimisation), for this process and the subprocesses tests start. (Read
-  from pytest's options and the environment: ``import conftest`` may find
-  benchmarks/conftest.py.)"""
-  optimize_all = (bool(request.config.getoption("benchmark_enable", default=False)) or
-                  os.environ.get("MJX_LOCO_TEST_OPTIMIZE", "") not in ("", "0"))
-  off = not optimize_all
+  optimisation), for this process and the subprocesses tests start."""
+  off = not request.config.mjx_loco_xla_optimize_all
   assert jax.config.values["jax_disable_most_optimizations"] is off
   assert (os.environ.get("JAX_DISABLE_MOST_OPTIMIZATIONS") == "1") is off
+
+
+def test_the_run_keeps_full_optimisation_when_asked(request):
+  """The run-wide choice follows --benchmark-enable and the variable."""
+  asked = (request.config.getoption("benchmark_enable") or
+           os.environ.get("MJX_LOCO_TEST_OPTIMIZE", "") not in ("", "0"))
+  assert request.config.mjx_loco_xla_optimize_all is bool(asked)
