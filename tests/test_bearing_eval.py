@@ -30,20 +30,24 @@ def test_bad_flags_raise_before_anything_loads(argv, text, monkeypatch):
 
 
 def test_episodes_carry_their_tasks_bearing_and_group_by_it(tmp_path):
+  # 2 episodes of 30 steps at the run's physics: the evaluation program
+  # tests/test_physics_transfer.py::test_two_rates_in_one_report compiles for
+  # its "fast" row, so whichever module runs second loads it from the
+  # persistent compilation cache
   out = tmp_path / "b.json"
-  report = bearing_eval.main([RUN_DIR, "--envs-per-family", "3", "--max-steps", "30",
+  report = bearing_eval.main([RUN_DIR, "--envs-per-family", "2", "--max-steps", "30",
                               "--no-baseline", "--out", str(out)])
   row = report["rows"]["policy"]
   assert "open_loop_tg" not in report["rows"]
   eps = row["episodes"]
-  assert len(eps) == 3 and all(e["family"] == "flat" for e in eps)
+  assert len(eps) == 2 and all(e["family"] == "flat" for e in eps)
   assert all(e["d0"] > 0 for e in eps)   # the task's d_0, from the evaluation itself
   # the CPU preset draws targets within +-60 degrees of the start heading
   bearings = np.array([e["bearing_deg"] for e in eps])
   assert np.all(np.abs(bearings) <= 60.0)
   by = row["by_bearing"]
   assert set(by) - {"all"} <= {"ahead_left", "ahead_right"}
-  assert sum(r["n"] for g, r in by.items() if g != "all") == 3
+  assert sum(r["n"] for g, r in by.items() if g != "all") == 2
   for g, r in by.items():
     if g != "all":
       left = g.endswith("left")

@@ -143,24 +143,26 @@ def test_precompile_env_needs_the_cache_and_the_env_section(monkeypatch):
 
 
 def test_precompiled_env_sizes_are_timed_from_the_cache(tmp_path, monkeypatch):
-  """``precompile_sizes`` compiles each size in its own subprocess; timing
-  the sizes one after the other (``run(isolate=True)``, each in a fresh
-  process: a second size traced in one process misses the cache) loads every
-  program from the cache, the second size's too (no new entry), and each
-  row names the cache."""
+  """``precompile_sizes`` compiles a size in its own subprocess; timing it
+  afterwards (``run(isolate=True)``, in a fresh process: a size traced in a
+  process that traced another misses the cache) loads every program from the
+  cache (no new entry), and the row names the cache. One size: each size is
+  its own pair of processes, and the loops over several sizes are covered
+  without compiling (in the two tests below: a fake child runs two isolated
+  sizes; the timeout test starts two precompile processes at once)."""
   import gpu_env
   cache = tmp_path / "cache"
   monkeypatch.setenv("MJX_LOCO_JAX_CACHE", str(cache))
-  pre = gpu_env.precompile_sizes(True, [2, 3], variants=("plain",))
-  assert pre["processes"] == 2 and not any("error" in r for r in pre["rows"]), pre
-  assert [r["num_envs"] for r in pre["rows"]] == [2, 3]
+  pre = gpu_env.precompile_sizes(True, [2], variants=("plain",))
+  assert pre["processes"] == 1 and not any("error" in r for r in pre["rows"]), pre
+  assert [r["num_envs"] for r in pre["rows"]] == [2]
   assert all(r["plain_compile_s"] > 0 for r in pre["rows"])
   entries = sorted(os.listdir(cache))
   assert entries  # the reset and the scan compile for over a second each on CPU
   report = {}
-  gpu_env.run(report, True, sizes=[2, 3], repeats=1, variants=("plain",), isolate=True)
+  gpu_env.run(report, True, sizes=[2], repeats=1, variants=("plain",), isolate=True)
   assert report["isolated_sizes"] is True
-  assert [r["num_envs"] for r in report["rows"]] == [2, 3], report
+  assert [r["num_envs"] for r in report["rows"]] == [2], report
   for row in report["rows"]:
     assert row["compile_cache"] == str(cache) and row["plain"]["env_steps_per_s"] > 0
   assert sorted(os.listdir(cache)) == entries  # every compile was a cache hit
