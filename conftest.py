@@ -105,6 +105,18 @@ def pytest_report_header(config):
   return f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)"
 
 
+@pytest.fixture
+def no_training(monkeypatch):
+  """``mjx_loco.train.train`` and ``train.load_policy`` refuse to run: for
+  tests that show a script fails (or answers) before training or loading."""
+  from mjx_loco import train
+
+  def refuse(*a, **k):
+    raise AssertionError("a policy was trained or loaded where the test forbids it")
+  monkeypatch.setattr(train, "train", refuse)
+  monkeypatch.setattr(train, "load_policy", refuse)
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _xla_optimisation(request):
   """Per module: XLA's full optimisation where marked (or everywhere), else

@@ -18,12 +18,7 @@ RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
     ([RUN_DIR, "--envs-per-family", "0"], "envs_per_family=0"),
     (["/nonexistent/run"], "run_dir='/nonexistent/run'"),
 ])
-def test_bad_flags_raise_before_anything_loads(argv, text, monkeypatch):
-  from mjx_loco import train
-
-  def refuse(*a, **k):
-    raise AssertionError("loaded despite a bad flag")
-  monkeypatch.setattr(train, "load_policy", refuse)
+def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
   with pytest.raises(ValueError, match="invalid") as e:
     bearing_eval.main(argv)
   assert text in str(e.value)

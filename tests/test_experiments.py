@@ -38,14 +38,7 @@ def _mtimes(path):
 # Bad flags: ValueError before anything is trained or compiled
 
 
-@pytest.fixture
-def no_training(monkeypatch):
-  from mjx_loco import train
-
-  def refuse(*a, **k):
-    raise AssertionError("trained despite a bad flag")
-  monkeypatch.setattr(train, "train", refuse)
-  monkeypatch.setattr(train, "load_policy", refuse)
+# no_training (root conftest.py): train.train and train.load_policy refuse to run
 
 
 @pytest.mark.parametrize("argv, text", [

@@ -19,12 +19,7 @@ RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
     (["--envs-per-family", "0"], "envs_per_family=0"),
     (["--preset", "cpu"], "exactly one of a run directory and --preset"),
 ])
-def test_bad_flags_raise_before_anything_runs(argv, text, monkeypatch):
-  from mjx_loco import train
-
-  def refuse(*a, **k):
-    raise AssertionError("loaded despite a bad flag")
-  monkeypatch.setattr(train, "load_policy", refuse)
+def test_bad_flags_raise_before_anything_runs(argv, text, no_training):
   with pytest.raises(ValueError, match="invalid") as e:
     physics_transfer.main([RUN_DIR] + argv)
   assert text in str(e.value)
@@ -53,12 +48,8 @@ def test_two_rates_in_one_report(tmp_path):
   assert on_disk["stamp"]["revision"] and on_disk["rows"].keys() == rows.keys()
 
 
-def test_preset_mode_runs_the_tg_alone(monkeypatch):
-  from mjx_loco import train
-
-  def refuse(*a, **k):
-    raise AssertionError("no run is loaded in --preset mode")
-  monkeypatch.setattr(train, "load_policy", refuse)
+def test_preset_mode_runs_the_tg_alone(no_training):
+  # no_training: no run is loaded in --preset mode
   with pytest.raises(ValueError, match="preset='tpu' is invalid"):
     physics_transfer.main(["--preset", "tpu"])
   with pytest.raises(ValueError, match="exactly one"):

@@ -16,12 +16,7 @@ RUN_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
     ([RUN_DIR, "--envs", "0"], "envs=0"),
     ([RUN_DIR, "--steps", "-1"], "steps=-1"),
 ])
-def test_bad_flags_raise_before_anything_loads(argv, text, monkeypatch):
-  from mjx_loco import train
-
-  def refuse(*a, **k):
-    raise AssertionError("loaded despite a bad flag")
-  monkeypatch.setattr(train, "load_policy", refuse)
+def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
   with pytest.raises(ValueError, match="invalid") as e:
     symmetry_eval.main(argv)
   assert text in str(e.value)
