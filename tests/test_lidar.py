@@ -405,35 +405,32 @@ def test_batches_past_int32_indices_are_cast_in_groups(agreement_data, batch_cas
 
 
 def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
-  """Round 1's compacted window (the default), its fallback when the buffer
-  is too small (``first_share`` tiny: the uncompacted branch runs) and no
-  compaction at all give the same hits and round counts."""
+  """Round 1's compacted window (the default, on a partly filled buffer), its
+  fallback when the buffer is too small (``first_share`` tiny: the
+  uncompacted branch runs), a buffer that holds every ray (the compacted
+  branch always runs) and no compaction at all give the same hits and round
+  counts. One batch for all four (four compiles): 1024 rays of the
+  agreement set and as many pointing straight up, which have no candidate."""
   sub = slice(0, 1024)
   o, d = agreement_data["origins"][:, sub], agreement_data["dirs"][:, sub]
   ref_d, ref_r = (np.asarray(x)[:, sub] for x in batch_cast)
   assert lidar.BATCH_FIRST_SHARE is not None
-  # share 1.0: the buffer holds every ray, so the compacted branch always runs.
-  for share in (None, 1e-3, 1.0):
-    fn = jax.jit(lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
-        t, SMALL, oo, dd, FAR, first_share=fs))
-    dist, rounds = (np.asarray(x) for x in fn(agreement_data["hfield"], o, d))
-    assert not compare(dist, ref_d, tol=1e-5).any(), share
-    np.testing.assert_array_equal(rounds, ref_r)
-  # The default share with a partly filled buffer: half the rays point up
-  # (no candidate), so the candidates fit in BATCH_FIRST_SHARE of the batch.
   up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), d.shape)
   o2 = np.concatenate([o, o + np.array([0.0, 0.0, 3.0])], axis=1)
   d2 = np.concatenate([d, up], axis=1)
+  # the default share's buffer is partly filled: the candidates fit in it
   share_needed = np.asarray(lidar.first_window_rays(agreement_data["hfield"], SMALL, o2, d2,
                                                     FAR)).mean()
   assert 0 < share_needed <= lidar.BATCH_FIRST_SHARE
-  outs = [tuple(np.asarray(x) for x in jax.jit(
-      lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
-          t, SMALL, oo, dd, FAR, first_share=fs))(agreement_data["hfield"], o2, d2))
-          for share in (lidar.BATCH_FIRST_SHARE, None)]
-  assert not compare(outs[0][0], outs[1][0], tol=1e-5).any()
-  np.testing.assert_array_equal(outs[0][1], outs[1][1])
-  assert not np.isfinite(outs[0][0][:, 1024:]).any()
+  outs = {}
+  for share in (None, 1e-3, 1.0, lidar.BATCH_FIRST_SHARE):
+    fn = jax.jit(lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
+        t, SMALL, oo, dd, FAR, first_share=fs))
+    outs[share] = dist, rounds = tuple(np.asarray(x) for x in fn(agreement_data["hfield"], o2, d2))
+    assert not compare(dist[:, :1024], ref_d, tol=1e-5).any(), share
+    np.testing.assert_array_equal(rounds[:, :1024], ref_r)
+    assert not np.isfinite(dist[:, 1024:]).any(), share
+    np.testing.assert_array_equal(rounds, outs[None][1])
   with pytest.raises(ValueError, match="first_share=0.0 is invalid"):
     lidar.raycast_heightfield_batch_stats(agreement_data["hfield"], SMALL, o[:, :4], d[:, :4],
                                           FAR, first_share=0.0)
