@@ -31,8 +31,10 @@ from typing import Any, Callable, Mapping, Optional, Tuple
 import flax
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from brax.training import acting, gradients
+from brax.training import types as brax_types
 from brax.training.acme import running_statistics
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
@@ -94,8 +96,18 @@ class TrainingState:
   params: ppo_losses.PPONetworkParams
   normalizer: running_statistics.RunningStatisticsState
   optimizer_state: optax.OptState
-  env_steps: jax.Array
+  # Environment steps so far, as two uint32 halves (brax's UInt64, as the
+  # normaliser's count): an int32 wraps after 2**31 steps, about two hours
+  # at the GPU preset's 300k steps/s. Read it with ``env_steps_of``.
+  env_steps: brax_types.UInt64
   key: jax.Array
+
+
+def env_steps_of(state: TrainingState) -> int:
+  """The environment steps a training state has counted, as a Python int
+  (of a replicated state: its first copy)."""
+  first = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape(-1)[0], state.env_steps)
+  return int(brax_types.UInt64(hi=first.hi, lo=first.lo))
 
 
 def make_optimizer(cfg: PPOConfig):
@@ -227,7 +239,7 @@ class Trainer:
     state = TrainingState(params=params,
                           normalizer=networks.init_normalizer(self.observation_size),
                           optimizer_state=self.optimizer.init(params),
-                          env_steps=jnp.zeros((), jnp.int32),
+                          env_steps=brax_types.UInt64(hi=0, lo=0),
                           key=key_train)
     # Every device of every process gets its own slice of one split: a run
     # over P processes x D devices steps the environments that one process

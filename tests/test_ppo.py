@@ -49,9 +49,23 @@ def test_training_improves_the_toy_return(trainer):
   early = np.mean([m["reward_mean"] for m in metrics[:5]])
   late = np.mean([m["reward_mean"] for m in metrics[-5:]])
   assert late > early + 0.1, (early, late)
-  assert int(np.asarray(state.env_steps)[0]) == 40 * CFG.steps_per_iteration
+  assert ppo.env_steps_of(state) == 40 * CFG.steps_per_iteration
   assert all(np.isfinite(m["total_loss"]) for m in metrics)
   assert sum(m["episodes"] for m in metrics) > 0
+
+
+def test_the_step_count_passes_int32_and_uint32(trainer):
+  """The state's env-step count is 64-bit (two uint32 halves): started just
+  below 2**32, one iteration carries into the high half instead of wrapping
+  (an int32 counter went negative after 2**31 steps)."""
+  from brax.training import types as brax_types
+  state, env_state = trainer.init(seed=1)
+  below = 2**32 - CFG.steps_per_iteration // 2
+  lo = np.full(np.shape(state.env_steps.lo), below, np.uint32)
+  state = state.replace(env_steps=brax_types.UInt64(hi=np.zeros_like(lo), lo=lo))
+  assert ppo.env_steps_of(state) == below > 2**31
+  state, _, _ = _run(trainer, state, env_state, 1)
+  assert ppo.env_steps_of(state) == below + CFG.steps_per_iteration > 2**32
 
 
 def test_resume_from_checkpoint_matches_uninterrupted_run(trainer, tmp_path):
