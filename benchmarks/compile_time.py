@@ -11,6 +11,12 @@ own, with the persistent compilation cache off (a warm cache would time a
 lookup), so run it in a fresh process. Compile time barely depends on the
 batch size, so a few envs tell the cost on any batch; the figures depend on
 the machine (and are noisy on shared ones): compare revisions in one run.
+
+``--level0`` compiles as the tests do (XLA's optimisation passes off:
+``jax_disable_most_optimizations``, root ``conftest.py``), and the report
+names the ``XLA_FLAGS`` in force, so flags can be compared one process
+each, e.g. ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false python
+benchmarks/compile_time.py --preset tiny --envs 2 --level0``.
 """
 
 from __future__ import annotations
@@ -41,7 +47,8 @@ def _lower_and_compile(fn, *args) -> tuple[dict, object]:
               total_s=round(t2 - t0, 2)), compiled
 
 
-def measure(preset: str = "paper", num_envs: int = 8, pieces=PIECES, episode_length: int = 1000) -> dict:
+def measure(preset: str = "paper", num_envs: int = 8, pieces=PIECES, episode_length: int = 1000,
+            level0: bool = False) -> dict:
   """``{piece: {trace_lower_s, compile_s, total_s}}`` plus the setting."""
   unknown = [p for p in pieces if p not in PIECES]
   if unknown:
@@ -50,10 +57,14 @@ def measure(preset: str = "paper", num_envs: int = 8, pieces=PIECES, episode_len
     raise ValueError("the persistent compilation cache is on "
                      f"({jax.config.jax_compilation_cache_dir!r}): unset MJX_LOCO_JAX_CACHE, "
                      "a warm cache times a lookup")
+  if level0:
+    jax.config.update("jax_disable_most_optimizations", True)
   nav = E.NavEnv(E.env_preset(preset))
   fresh = E.wrap_for_training(nav, episode_length)
   keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-  out = dict(preset=preset, num_envs=num_envs, device=str(jax.devices()[0]), jax=jax.__version__)
+  out = dict(preset=preset, num_envs=num_envs, device=str(jax.devices()[0]), jax=jax.__version__,
+             xla_level0=bool(jax.config.read("jax_disable_most_optimizations")),
+             xla_flags=os.environ.get("XLA_FLAGS", ""))
   # The reset is always compiled: the other pieces need its state.
   out["reset"], reset = _lower_and_compile(fresh.reset, keys)
   state = reset(keys)
@@ -74,9 +85,11 @@ def main(argv=None):
   p.add_argument("--envs", type=int, default=8, help="batch size of the compiled functions")
   p.add_argument("--pieces", default=",".join(PIECES),
                  help=f"comma-separated subset of {','.join(PIECES)} (reset always runs)")
+  p.add_argument("--level0", action="store_true",
+                 help="XLA's optimisation passes off, as in the tests (default: full)")
   p.add_argument("--json", default=None, help="write the report here")
   args = p.parse_args(argv)
-  report = measure(args.preset, args.envs, tuple(args.pieces.split(",")))
+  report = measure(args.preset, args.envs, tuple(args.pieces.split(",")), level0=args.level0)
   print(json.dumps(report, indent=1))
   if args.json:
     with open(args.json, "w") as f:
