@@ -422,6 +422,7 @@ def test_compacted_first_round_changes_nothing(agreement_data, batch_cast):
   share_needed = np.asarray(lidar.first_window_rays(agreement_data["hfield"], SMALL, o2, d2,
                                                     FAR)).mean()
   assert 0 < share_needed <= lidar.BATCH_FIRST_SHARE
+  assert share_needed > 1e-3   # so first_share=1e-3's buffer overflows: the fallback runs
   outs = {}
   for share in (None, 1e-3, 1.0, lidar.BATCH_FIRST_SHARE):
     fn = jax.jit(lambda t, oo, dd, fs=share: lidar.raycast_heightfield_batch_stats(
