@@ -106,8 +106,7 @@ class TrainingState:
 def env_steps_of(state: TrainingState) -> int:
   """The environment steps a training state has counted, as a Python int
   (of a replicated state: its first copy)."""
-  first = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape(-1)[0], state.env_steps)
-  return int(brax_types.UInt64(hi=first.hi, lo=first.lo))
+  return int(jax.tree_util.tree_map(lambda x: np.asarray(x).reshape(-1)[0], state.env_steps))
 
 
 def make_optimizer(cfg: PPOConfig):
