@@ -3,6 +3,7 @@
     python experiments/physics_transfer.py experiments/results/cpu_default_2026-12-14b
     python experiments/physics_transfer.py RUN_DIR --physics fast,paper --out transfer.json
     python experiments/physics_transfer.py --preset gpu --envs-per-family 4   # the TG alone
+    python experiments/physics_transfer.py RUN_DIR --physics fast --stochastic  # sampled actions
 
 Issue 8 allows training at the faster physics preset (``fast``: 500 Hz, 5
 steps per 100 Hz action) only if fidelity measurably holds at the paper's
@@ -24,6 +25,11 @@ the same episodes grouped by the target's bearing from the start heading
 (``<who>_by_bearing``: six 60-degree bins, left and right apart;
 ``rollout.BEARING_BINS``),
 plus a stamp: revision, device, command, date) and prints a summary.
+``--stochastic`` evaluates the policy as it acts in training (actions
+sampled from its Gaussian, not its mean) on the same tasks: with the
+deterministic row it splits the gap between the training episodes' tcr and
+the evaluation's into what the sampling explains and what it does not (each
+row says which: ``policy_actions``).
 """
 
 from __future__ import annotations
@@ -40,13 +46,16 @@ if __package__ in (None, ""):
 
 def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optional[str] = None,
             envs_per_family: Optional[int] = None, max_steps: Optional[int] = None,
-            baseline: bool = True) -> dict:
+            baseline: bool = True, stochastic: bool = False) -> dict:
   """Per physics preset: {"physics": PhysicsConfig fields, "own": whether it is
   the training physics, "policy": table (a run only), "open_loop_tg": table
   (with ``baseline``, and always without a run)}.
 
   ``run_dir``: a trained run (its env, policy and evaluation tasks);
   ``preset``: no run, the open-loop TG alone on that preset's tasks.
+  ``stochastic``: the policy samples its actions from its Gaussian, as in
+  training, instead of acting its mean (the same tasks either way: the key's
+  task half is unchanged, the sampling draws from its other half).
   """
   import time
 
@@ -67,11 +76,13 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
     own = phys == cfg.env.physics
     env = own_env if (own and own_env is not None) else nav_env.NavEnv(
         dataclasses.replace(cfg.env, physics=phys))
-    row = {"physics": dataclasses.asdict(phys), "own": own}
+    row = {"physics": dataclasses.asdict(phys), "own": own,
+           "policy_actions": "sampled" if stochastic else "mean"}
     t0 = time.perf_counter()
     if run is not None:
       res = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
-                             deterministic=True, max_steps=max_steps, verbose=False)
+                             deterministic=not stochastic, max_steps=max_steps,
+                             verbose=False)
       row["policy"], row["policy_by_bearing"] = res.table, res.by_bearing()
     if baseline or run is None:
       tg, tg_params = rollout.open_loop_policy(env)
@@ -100,6 +111,10 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   p.add_argument("--max-steps", type=int, default=None,
                  help="cap on the episode length (default: every episode ends by itself)")
   p.add_argument("--no-baseline", action="store_true", help="skip the open-loop TG rows")
+  p.add_argument("--stochastic", action="store_true",
+                 help="the policy samples its actions (as in training) instead of acting its "
+                      "mean: how much of the gap between training episodes and the "
+                      "deterministic evaluation the sampling explains (same tasks)")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
   from mjx_loco import train
@@ -119,11 +134,16 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   jax_cache.enable_from_env()
   from experiments import tables
   from mjx_loco import env as nav_env
+  if args.stochastic and args.run_dir is None:
+    raise ValueError("stochastic=True is invalid with --preset: accepted only with a run "
+                     "directory (the open-loop TG has no action distribution)")
   rows = measure(physics, args.run_dir, args.preset, args.envs_per_family, args.max_steps,
-                 not args.no_baseline)
+                 not args.no_baseline, args.stochastic)
   for name, row in rows.items():
     hz = 1.0 / row["physics"]["physics_dt"]
     line = f"{name:6s} {hz:5.0f} Hz" + (" (the run's own)" if row["own"] else "")
+    if row["policy_actions"] == "sampled" and "policy" in row:
+      line += " [policy actions sampled]"
     for who in ("policy", "open_loop_tg"):
       if who in row:
         a = row[who]["all"]

@@ -59,3 +59,35 @@ def test_preset_mode_runs_the_tg_alone(no_training):
   row = report["rows"]["fast"]
   assert row["own"] and "policy" not in row and row["open_loop_tg"]["all"]["n"] == 1
   assert row["open_loop_tg_by_bearing"]["all"]["n"] == 1
+
+
+def test_stochastic_samples_the_policy_on_the_same_tasks(monkeypatch, tmp_path):
+  """--stochastic reaches rollout.evaluate as deterministic=False for the
+  policy (the TG keeps its own call), with the same key and episode count,
+  and the report says so. The evaluation is faked: a real sampled one would
+  be one more compile; the flag's effect on the policy is Brax's own."""
+  from mjx_loco import rollout
+  calls = []
+
+  class Fake:
+    table = {"all": {"tcr_mean": 0.5, "tcr_std": 0.1, "success_mean": 0.0, "fall_rate": 0.0,
+                     "n": 2, **{f"fall_{c}_rate": 0.0 for c in rollout.FALL_CAUSES}}}
+
+    def by_bearing(self):
+      return {"all": dict(self.table["all"])}
+
+  def fake_evaluate(env, policy, params, key, envs_per_family=16, deterministic=True, **kw):
+    calls.append(dict(key=tuple(int(k) for k in key), n=envs_per_family,
+                      deterministic=deterministic))
+    return Fake()
+
+  monkeypatch.setattr(rollout, "evaluate", fake_evaluate)
+  report = physics_transfer.main([RUN_DIR, "--physics", "fast", "--envs-per-family", "2",
+                                  "--stochastic", "--out", str(tmp_path / "s.json")])
+  policy_call, tg_call = calls
+  assert policy_call["deterministic"] is False and tg_call["deterministic"] is True
+  assert policy_call["key"] == tg_call["key"] and policy_call["n"] == tg_call["n"] == 2
+  assert report["rows"]["fast"]["policy_actions"] == "sampled"
+  assert "--stochastic" in json.loads((tmp_path / "s.json").read_text())["stamp"]["argv"]
+  with pytest.raises(ValueError, match="stochastic=True is invalid with --preset"):
+    physics_transfer.main(["--preset", "cpu", "--stochastic"])
