@@ -4,8 +4,9 @@
 - The persistent JAX compilation cache, on by default in ``.jax_cache/tests``
   (``MJX_LOCO_JAX_CACHE=DIR`` moves it, ``MJX_LOCO_JAX_CACHE=`` turns it off).
 - Compiled code is released after every test module (see below).
-- XLA's optimisation passes are off unless benchmarks are being timed
-  (``--benchmark-enable``) or ``MJX_LOCO_TEST_OPTIMIZE=1`` (see below).
+- XLA's optimisation passes are off, and two cheaper XLA:CPU compile flags
+  on, unless benchmarks are being timed (``--benchmark-enable``) or
+  ``MJX_LOCO_TEST_OPTIMIZE=1`` (see below).
 
 MJX compiles slowly on CPU (about a minute per jitted env step), so compiled
 functions are shared *within* a module through module fixtures and
@@ -89,6 +90,39 @@ def _set_xla_optimisation(on: bool):
     os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1"
 
 
+# Why: two XLA:CPU flags that make the CPU compiler itself cheaper (the
+# older loop emitters instead of the fusion emitters, and the default
+# scheduler instead of the concurrency-optimised one). Compiling the tiny
+# env's step took 13.1 / 16.2 s with them against 23.1 / 22.1 s without
+# (benchmarks/compile_time.py --level0, benchmarks/results/xla_flags_2026-12-20/);
+# a clean-clone .ci/run with them took 30 min 33 s of pytest and 60.0
+# CPU-minutes (444 passed), against 36 min 32 s and 71.2 at aa05d03 without
+# (2026-12-20, same machine; the machine is noisy, the CPU-minutes less so).
+# They are compile options, not semantics: every test passed with them,
+# tests/test_lidar.py's rounding-exact checks included. Unlike the level-0
+# switch they are read once per process, when XLA creates its CPU client, so
+# they hold for the whole run (set here, before any test computes) and reach
+# the subprocesses tests start through the environment. Runs that keep full
+# optimisation (timed benchmarks, MJX_LOCO_TEST_OPTIMIZE=1) leave XLA_FLAGS
+# as the user set it: what users' programs compile with.
+TEST_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false",
+                  "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+XLA_FLAGS_ATTR = "mjx_loco_test_xla_flags"
+
+
+def _add_test_xla_flags() -> tuple:
+  """Append TEST_XLA_FLAGS to XLA_FLAGS (a flag the user set wins); the ones added."""
+  from jax._src import xla_bridge
+  if xla_bridge.backends_are_initialized():
+    raise pytest.UsageError("conftest.py: XLA's backend started before pytest_configure, so "
+                            "TEST_XLA_FLAGS would not apply (something computed at import)")
+  current = os.environ.get("XLA_FLAGS", "")
+  added = tuple(f for f in TEST_XLA_FLAGS if f.split("=")[0] not in current)
+  if added:
+    os.environ["XLA_FLAGS"] = " ".join((current,) + added).strip()
+  return added
+
+
 def pytest_configure(config):
   config.addinivalue_line(
       "markers", "xla_optimized: this module compiles with XLA's full optimisation (its "
@@ -96,13 +130,16 @@ def pytest_configure(config):
   timed = bool(config.getoption("benchmark_enable", default=False))
   optimize_all = timed or os.environ.get(OPTIMIZE_ENV_VAR, "") not in ("", "0")
   setattr(config, OPTIMIZE_ALL_ATTR, optimize_all)
+  setattr(config, XLA_FLAGS_ATTR, () if optimize_all else _add_test_xla_flags())
   _set_xla_optimisation(optimize_all)
 
 
 def pytest_report_header(config):
   level = ("on everywhere" if getattr(config, OPTIMIZE_ALL_ATTR) else
            "off except in modules marked xla_optimized")
-  return f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)"
+  flags = " ".join(getattr(config, XLA_FLAGS_ATTR)) or "none added"
+  return [f"XLA optimisation passes: {level} ({OPTIMIZE_ENV_VAR}=1 or --benchmark-enable: on)",
+          f"XLA:CPU compile flags for tests: {flags}"]
 
 
 @pytest.fixture

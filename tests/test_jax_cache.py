@@ -41,3 +41,17 @@ def test_the_run_keeps_full_optimisation_when_asked(request):
   asked = (request.config.getoption("benchmark_enable") or
            os.environ.get("MJX_LOCO_TEST_OPTIMIZE", "") not in ("", "0"))
   assert request.config.mjx_loco_xla_optimize_all is bool(asked)
+
+
+def test_the_cheaper_xla_cpu_flags_hold_unless_the_run_is_optimised(request):
+  """Root conftest.py: the run's XLA_FLAGS carry TEST_XLA_FLAGS (reaching
+  the subprocesses tests start), except in runs that keep full
+  optimisation, which compile as users' programs do."""
+  flags = os.environ.get("XLA_FLAGS", "").split()
+  wanted = ("--xla_cpu_use_fusion_emitters=false",
+            "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+  if request.config.mjx_loco_xla_optimize_all:
+    assert request.config.mjx_loco_test_xla_flags == ()
+  else:
+    for f in wanted:
+      assert any(x.split("=")[0] == f.split("=")[0] for x in flags), (f, flags)
