@@ -95,9 +95,10 @@ def _set_xla_optimisation(on: bool):
 # scheduler instead of the concurrency-optimised one). Compiling the tiny
 # env's step took 13.1 / 16.2 s with them against 23.1 / 22.1 s without
 # (benchmarks/compile_time.py --level0, benchmarks/results/xla_flags_2026-12-20/);
-# a clean-clone .ci/run with them took 30 min 33 s of pytest and 60.0
-# CPU-minutes (444 passed), against 36 min 32 s and 71.2 at aa05d03 without
-# (2026-12-20, same machine; the machine is noisy, the CPU-minutes less so).
+# a clean-clone .ci/run with them took 31 min 15 s of pytest and 60.9
+# CPU-minutes at a2bfe0b (447 passed), against 36 min 32 s and 71.2 at
+# aa05d03 without (2026-12-20, same machine; the machine is noisy, the
+# CPU-minutes less so; benchmarks/RESULTS.md, "the CI suite's wall time").
 # They are compile options, not semantics: every test passed with them,
 # tests/test_lidar.py's rounding-exact checks included. Unlike the level-0
 # switch they are read once per process, when XLA creates its CPU client, so

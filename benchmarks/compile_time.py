@@ -57,26 +57,32 @@ def measure(preset: str = "paper", num_envs: int = 8, pieces=PIECES, episode_len
     raise ValueError("the persistent compilation cache is on "
                      f"({jax.config.jax_compilation_cache_dir!r}): unset MJX_LOCO_JAX_CACHE, "
                      "a warm cache times a lookup")
+  # level0 holds for this call only: jax's flag is process-wide, and a
+  # caller (a test at another level) keeps its own setting afterwards.
+  level_before = jax.config.read("jax_disable_most_optimizations")
   if level0:
     jax.config.update("jax_disable_most_optimizations", True)
-  nav = E.NavEnv(E.env_preset(preset))
-  fresh = E.wrap_for_training(nav, episode_length)
-  keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
-  out = dict(preset=preset, num_envs=num_envs, device=str(jax.devices()[0]), jax=jax.__version__,
-             xla_level0=bool(jax.config.read("jax_disable_most_optimizations")),
-             xla_flags=os.environ.get("XLA_FLAGS", ""))
-  # The reset is always compiled: the other pieces need its state.
-  out["reset"], reset = _lower_and_compile(fresh.reset, keys)
-  state = reset(keys)
-  action = jnp.zeros((num_envs, nav.action_size))
-  if "plain_step" in pieces:
-    out["plain_step"], _ = _lower_and_compile(fresh.env.step, state, action)
-  if "refresh_pool" in pieces:
-    out["refresh_pool"], _ = _lower_and_compile(fresh.refresh_pool, state.info["pool"],
-                                                jnp.int32(1))
-  if "wrapped_step" in pieces:
-    out["wrapped_step"], _ = _lower_and_compile(fresh.step, state, action)
-  return out
+  try:
+    nav = E.NavEnv(E.env_preset(preset))
+    fresh = E.wrap_for_training(nav, episode_length)
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    out = dict(preset=preset, num_envs=num_envs, device=str(jax.devices()[0]), jax=jax.__version__,
+               xla_level0=bool(jax.config.read("jax_disable_most_optimizations")),
+               xla_flags=os.environ.get("XLA_FLAGS", ""))
+    # The reset is always compiled: the other pieces need its state.
+    out["reset"], reset = _lower_and_compile(fresh.reset, keys)
+    state = reset(keys)
+    action = jnp.zeros((num_envs, nav.action_size))
+    if "plain_step" in pieces:
+      out["plain_step"], _ = _lower_and_compile(fresh.env.step, state, action)
+    if "refresh_pool" in pieces:
+      out["refresh_pool"], _ = _lower_and_compile(fresh.refresh_pool, state.info["pool"],
+                                                  jnp.int32(1))
+    if "wrapped_step" in pieces:
+      out["wrapped_step"], _ = _lower_and_compile(fresh.step, state, action)
+    return out
+  finally:
+    jax.config.update("jax_disable_most_optimizations", level_before)
 
 
 def main(argv=None):

@@ -53,6 +53,25 @@ def test_compile_time_rejects_unknown_pieces():
     compile_time.measure("tiny", 2, pieces=("reset", "train"))
 
 
+def test_compile_time_level0_is_undone_when_the_call_ends():
+  """``measure(level0=True)`` sets JAX's process-wide optimisation switch for
+  its own compiles only: a caller's setting is back afterwards, even when the
+  call fails (here at the preset, after the switch, before any compile)."""
+  import jax
+  import compile_time
+  before = jax.config.read("jax_disable_most_optimizations")
+  cache_dir = jax.config.jax_compilation_cache_dir
+  jax.config.update("jax_disable_most_optimizations", False)
+  jax.config.update("jax_compilation_cache_dir", None)   # measure refuses a warm cache
+  try:
+    with pytest.raises(ValueError, match="preset='nope' is invalid"):
+      compile_time.measure("nope", 2, level0=True)
+    assert jax.config.read("jax_disable_most_optimizations") is False
+  finally:
+    jax.config.update("jax_compilation_cache_dir", cache_dir)
+    jax.config.update("jax_disable_most_optimizations", before)
+
+
 def test_section_flags_reach_lidar_and_env(monkeypatch):
   """``--lidar-light`` and ``--env-variants`` reach their sections' ``run``."""
   import types
