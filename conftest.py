@@ -118,7 +118,8 @@ def _add_test_xla_flags() -> tuple:
     raise pytest.UsageError("conftest.py: XLA's backend started before pytest_configure, so "
                             "TEST_XLA_FLAGS would not apply (something computed at import)")
   current = os.environ.get("XLA_FLAGS", "")
-  added = tuple(f for f in TEST_XLA_FLAGS if f.split("=")[0] not in current)
+  named = {token.split("=")[0] for token in current.split()}
+  added = tuple(f for f in TEST_XLA_FLAGS if f.split("=")[0] not in named)
   if added:
     os.environ["XLA_FLAGS"] = " ".join((current,) + added).strip()
   return added

@@ -29,7 +29,7 @@ plus a stamp: revision, device, command, date) and prints a summary.
 sampled from its Gaussian, not its mean) on the same tasks: with the
 deterministic row it splits the gap between the training episodes' tcr and
 the evaluation's into what the sampling explains and what it does not (each
-row says which: ``policy_actions``).
+policy row says which: ``policy_actions``).
 """
 
 from __future__ import annotations
@@ -76,10 +76,10 @@ def measure(physics: Sequence[str], run_dir: Optional[str] = None, preset: Optio
     own = phys == cfg.env.physics
     env = own_env if (own and own_env is not None) else nav_env.NavEnv(
         dataclasses.replace(cfg.env, physics=phys))
-    row = {"physics": dataclasses.asdict(phys), "own": own,
-           "policy_actions": "sampled" if stochastic else "mean"}
+    row = {"physics": dataclasses.asdict(phys), "own": own}
     t0 = time.perf_counter()
     if run is not None:
+      row["policy_actions"] = "sampled" if stochastic else "mean"
       res = rollout.evaluate(env, run.policy, params, key, envs_per_family=n,
                              deterministic=not stochastic, max_steps=max_steps,
                              verbose=False)
@@ -142,7 +142,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   for name, row in rows.items():
     hz = 1.0 / row["physics"]["physics_dt"]
     line = f"{name:6s} {hz:5.0f} Hz" + (" (the run's own)" if row["own"] else "")
-    if row["policy_actions"] == "sampled" and "policy" in row:
+    if row.get("policy_actions") == "sampled":
       line += " [policy actions sampled]"
     for who in ("policy", "open_loop_tg"):
       if who in row:
