@@ -15,7 +15,8 @@
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
-#   MINUTES=2.5 bash benchmarks/device_call.sh resume  # a shorter train or resume call
+#   MINUTES=2.5 bash benchmarks/device_call.sh resume  # a shorter train, resume or
+#                                   # resume_eval call
 #   NO_BASELINE=1 bash benchmarks/device_call.sh resume_eval  # the policy's evaluation
 #                                   # alone, so the resume gets 4 minutes (train + it: 10)
 #   DISCOUNT=0.995 bash benchmarks/device_call.sh train  # PPO's discount (train --discount),
@@ -144,6 +145,17 @@ elif [ "$phase" = resume_eval ]; then
   minutes=3.25 resume_s=310 eval_s=270 eval_flags=()
   if [ -n "${NO_BASELINE:-}" ]; then
     minutes=4 resume_s=345 eval_s=235 eval_flags=(--no-baseline)
+  fi
+  # MINUTES=M: a shorter resume where the session's device time holds less
+  # (its timeout keeps the ~100 s of start-up and reload).
+  # (its timeout keeps the ~100 s of start-up and reload); never longer than
+  # the default: the evaluation needs the rest of the command.
+  if [ -n "${MINUTES:-}" ]; then
+    if ! python3 -c "import sys; sys.exit(not 0 < float('$MINUTES') <= $minutes)" 2>/dev/null; then
+      echo "MINUTES=$MINUTES: accepted range for resume_eval is (0, $minutes]" >&2; exit 2
+    fi
+    minutes="$MINUTES"
+    resume_s=$(python3 -c "print(int(float('$minutes') * 60 + 105))")
   fi
   run timeout "$resume_s" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress ${train_flags[@]+"${train_flags[@]}"} \

@@ -299,6 +299,16 @@ def test_device_call_minutes_sizes_the_training_calls(tmp_path):
   for phase, minutes in (("resume", "6.5"), ("train", "6")):
     _, plain = _dry_run(phase, tmp_path / f"plain_{phase}")
     assert plain[0][plain[0].index("--minutes") + 1] == minutes and plain[0][1] == "520"
+  # resume_eval: the resume shrinks, never grows past its default (refused:
+  # the evaluation needs the rest of the command); the evaluation keeps its time
+  proc, (resume, evaluation) = _dry_run("resume_eval", tmp_path / "m_re", MINUTES="2.5",
+                                        NO_BASELINE="1")
+  assert proc.returncode == 0, proc.stderr
+  assert resume[resume.index("--minutes") + 1] == "2.5" and int(resume[1]) == 2.5 * 60 + 105
+  assert int(evaluation[1]) == 235
+  for bad in ("9", "0", "x"):
+    proc, logged = _dry_run("resume_eval", tmp_path / f"m_re{bad}", MINUTES=bad, NO_BASELINE="1")
+    assert proc.returncode == 2 and f"MINUTES={bad}" in proc.stderr and not logged
 
 
 def test_device_call_training_phases_take_the_variant(tmp_path):
