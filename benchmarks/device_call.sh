@@ -147,7 +147,6 @@ elif [ "$phase" = resume_eval ]; then
     minutes=4 resume_s=345 eval_s=235 eval_flags=(--no-baseline)
   fi
   # MINUTES=M: a shorter resume where the session's device time holds less
-  # (its timeout keeps the ~100 s of start-up and reload).
   # (its timeout keeps the ~100 s of start-up and reload); never longer than
   # the default: the evaluation needs the rest of the command.
   if [ -n "${MINUTES:-}" ]; then
