@@ -1,6 +1,6 @@
 """Summary of a training run's ``metrics.jsonl`` (what RESULTS.md quotes).
 
-    python experiments/run_summary.py RUN_DIR [--window 30]
+    python experiments/run_summary.py RUN_DIR [--window 30] [--bins STEPS]
 
 Prints one JSON object: iterations and env steps; when the first iteration
 (compiling) ended in the loop's clock and what it reported as compile time
@@ -16,6 +16,11 @@ clock and its own compiling first iteration (the line that carries
 (each call's figures as above), and its totals add the calls up:
 ``loop_wall_s`` is the sum of the loops' times, and the rates leave out
 every call's first iteration.
+
+``--bins STEPS`` adds ``bins``: the same episode-weighted rates per span of
+STEPS env steps (with each span's iterations and median steps/s), so that a
+shorter run can be set beside the same span of a longer one: learning at
+matched env steps, not at each run's end.
 """
 
 from __future__ import annotations
@@ -80,11 +85,34 @@ def summarize(lines: Sequence[dict], window: int = 30) -> dict:
   return out
 
 
+def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
+  """Episode-weighted tcr, fall and success of the training episodes per
+  span [k * bin_steps, (k + 1) * bin_steps) of env steps (a line counts
+  where its iteration ended); spans no line ended in are left out."""
+  if not (isinstance(bin_steps, int) and bin_steps >= 1):
+    raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
+  groups = {}
+  for l in lines:
+    groups.setdefault(l["env_steps"] // bin_steps, []).append(l)
+  out = []
+  for k in sorted(groups):
+    part = groups[k]
+    row = dict(env_steps=[k * bin_steps, (k + 1) * bin_steps],
+               iterations=[part[0]["iteration"], part[-1]["iteration"]],
+               episodes=sum(l.get("episodes") or 0 for l in part),
+               steps_per_s_median=round(statistics.median(l["steps_per_s"] for l in part), 1))
+    row.update({k2: _weighted(part, f"episode/{k2}") for k2 in ("tcr", "fall", "success")})
+    out.append(row)
+  return out
+
+
 def main(argv: Optional[Sequence[str]] = None) -> dict:
   p = argparse.ArgumentParser(prog="python experiments/run_summary.py", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("run_dir", help="a training run's output directory (mjx_loco.train --out DIR)")
   p.add_argument("--window", type=int, default=30, help="iterations averaged at each end")
+  p.add_argument("--bins", type=int, default=None, metavar="STEPS",
+                 help="also the rates per span of this many env steps (see above)")
   args = p.parse_args(argv)
   path = os.path.join(args.run_dir, "metrics.jsonl")
   if not os.path.exists(path):
@@ -92,6 +120,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   with open(path) as f:
     lines = [json.loads(l) for l in f if l.strip()]
   out = summarize(lines, args.window)
+  if args.bins is not None:
+    out["bins"] = by_env_steps(lines, args.bins)
   print(json.dumps(out, indent=1))
   return out
 

@@ -68,6 +68,30 @@ def test_committed_resumed_gpu_run_gives_the_quoted_figures():
   assert s["last_30"]["tcr"] == pytest.approx(0.499, abs=6e-4)
 
 
+def test_bins_give_the_rates_per_span_of_env_steps():
+  lines = [_line(1, 100, 10.0, 1.0), _line(2, 200, 11.0, 100.0, 1, 0.2, 1.0, 0.0),
+           _line(3, 300, 13.0, 50.0, 3, 0.6, 0.0, 1.0), _line(4, 650, 14.0, 70.0, 2, 0.9, 0.0, 1.0)]
+  bins = run_summary.by_env_steps(lines, 250)
+  assert [b["env_steps"] for b in bins] == [[0, 250], [250, 500], [500, 750]]
+  assert [b["iterations"] for b in bins] == [[1, 2], [3, 3], [4, 4]]
+  assert bins[0]["tcr"] == 0.2 and bins[0]["episodes"] == 1 and bins[0]["steps_per_s_median"] == 50.5
+  assert (bins[1]["tcr"], bins[1]["fall"], bins[1]["success"]) == (0.6, 0.0, 1.0)
+  # a span whose iterations finished no episode has no rates
+  assert run_summary.by_env_steps(lines[:1], 250)[0]["tcr"] is None
+  s = run_summary.main([RESUMED_GPU_RUN, "--bins", "10000000"])
+  assert len(s["bins"]) == 14 and s["bins"][0]["env_steps"] == [0, 10_000_000]
+  assert sum(b["episodes"] for b in s["bins"]) == sum(
+      l.get("episodes") or 0 for c in run_summary.split_calls(_lines(RESUMED_GPU_RUN)) for l in c)
+  with pytest.raises(ValueError, match="bin_steps=0"):
+    run_summary.by_env_steps(lines, 0)
+
+
+def _lines(run_dir):
+  import json
+  with open(os.path.join(run_dir, "metrics.jsonl")) as f:
+    return [json.loads(l) for l in f if l.strip()]
+
+
 def test_bad_input_raises():
   with pytest.raises(ValueError, match="lines"):
     run_summary.summarize([])
