@@ -29,6 +29,11 @@
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
 # wheels removed) and .peers/ (a copy of ../shared/tools/peers/); carry both.
+# The device tool carries at most 64 MiB (tree + carried paths): since 50876e6
+# the tree and the whole .whl/ pass it. The training and evaluation phases
+# need only mujoco, mujoco_mjx, brax and the small wheels; move the
+# playground, pyopengl and trimesh wheels (the peers' phases: bench, ppo)
+# out of .whl/ for those calls.
 # MJX_LOCO_REV: the committed revision the tree is (the device copy has no .git).
 # The persistent compile cache lives in .jax_cache_gpu: on a warm machine a
 # later call finds it there (and the checkpoints in runs/).
