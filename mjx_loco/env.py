@@ -811,13 +811,19 @@ class NavEnv(Env):
                                  task.start[2] + cfg.spawn_height_margin, task.yaw, pose)
       mocap = None if paths is None else self.obstacle_positions(paths, hfield, 0.0)
       data = start_data(self.mx, hfield, qpos, mocap)
-      ranges = lidar.ranges(cfg.lidar, grid, self.mx, data, hfield, pyramid)
-      return PreparedTask(_task_state(task, lvl, slt), hfield, pyramid, data, ranges)
+      return _task_state(task, lvl, slt), hfield, pyramid, data
 
     n = tasks.family.shape[0]
     lvl = jnp.broadcast_to(jnp.asarray(level, jnp.int32), (n,))
     slt = jnp.broadcast_to(jnp.asarray(slot, jnp.int32), (n,))
-    return jax.vmap(one)(tasks, lvl, slt, paths)
+    task_state, hfields, pyramids, data = jax.vmap(one)(tasks, lvl, slt, paths)
+    # The first ranges as the step scans them: one cast over the batch's
+    # rays, outside the vmap. The per-env cast under vmap gives the same
+    # numbers to float32 rounding (tests/test_lidar.py), but vmap's rule for
+    # its while loops re-batches their bodies: on CPU at XLA level 0 the
+    # reset compiled in 27.7 s instead of 36.8 (compile_time.py, RESULTS.md).
+    ranges = lidar.ranges_batch(cfg.lidar, grid, self.mx, data, hfields, pyramids)
+    return PreparedTask(task_state, hfields, pyramids, data, ranges)
 
   # -- Moving obstacles (module doc) ---------------------------------------------------
 

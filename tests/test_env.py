@@ -2,7 +2,8 @@
 auto-reset, curriculum, sequential schedule, NaN guard (issue 6).
 
 CPU budget: every test shares ONE compiled wrapped reset and ONE compiled
-wrapped step of the ``tiny`` preset with 4 environments (module fixtures).
+wrapped step of the ``tiny`` preset with 4 environments (module fixtures);
+one test compiles the per-env LiDAR cast beside them.
 Scenarios are set up by editing the state on the host (teleporting the
 trunk, moving the target, shortening the time limit), which costs no
 compilation. The unwrapped single-environment API is checked with
@@ -181,6 +182,26 @@ def test_observation_keys_shapes_and_content(nav, started, step_fn, stand):
                              rtol=1e-5)
   lid = np.asarray(s.obs["lidar"])
   assert lid.min() >= 0.0 and lid.max() <= 1.0 and (lid < 1.0).any()
+
+
+def test_first_ranges_are_each_slots_own_cast(nav, started):
+  """``prepare`` casts a batch's first LiDAR ranges in one flat cast (not
+  per env under vmap): every pool slot's stored ranges are still the
+  per-env cast from its own start pose on its own terrain."""
+  from mjx_loco import lidar
+  prep = started.info["pool"].prepared
+  cfg = nav.config
+  per_env = jax.jit(jax.vmap(lambda d, h, p: lidar.ranges(cfg.lidar, cfg.grid, nav.mx, d, h, p)))
+  want = np.asarray(per_env(prep.data, prep.hfield, prep.pyramid))
+  got = np.asarray(prep.ranges)
+  assert got.shape == want.shape and got.shape[0] >= 2
+  np.testing.assert_array_equal(np.isfinite(got), np.isfinite(want))
+  hit = np.isfinite(want)
+  assert hit.any(axis=1).all()
+  np.testing.assert_allclose(got[hit], want[hit], atol=1e-5)
+  # the slots see different scenes: a mix-up of slots would fail above
+  seen = np.where(hit, want, 0.0)
+  assert np.abs(seen - np.roll(seen, 1, axis=0)).max() > 1e-3
 
 
 def test_no_task_or_family_id_in_the_observation(started, step_fn, stand):
