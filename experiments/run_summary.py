@@ -88,22 +88,35 @@ def summarize(lines: Sequence[dict], window: int = 30) -> dict:
 def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   """Episode-weighted tcr, fall and success of the training episodes per
   span [k * bin_steps, (k + 1) * bin_steps) of env steps (a line counts
-  where its iteration ended); spans no line ended in are left out."""
+  where its iteration ended); spans no line ended in are left out. The
+  median steps/s leaves out each call's compiling first iteration, as
+  ``summarize`` does (None in a span that holds nothing else)."""
   if not (isinstance(bin_steps, int) and bin_steps >= 1):
     raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
+  firsts = {id(c[0]) for c in split_calls(lines)}
   groups = {}
   for l in lines:
     groups.setdefault(l["env_steps"] // bin_steps, []).append(l)
   out = []
   for k in sorted(groups):
     part = groups[k]
+    rates = [l["steps_per_s"] for l in part if id(l) not in firsts]
     row = dict(env_steps=[k * bin_steps, (k + 1) * bin_steps],
                iterations=[part[0]["iteration"], part[-1]["iteration"]],
                episodes=sum(l.get("episodes") or 0 for l in part),
-               steps_per_s_median=round(statistics.median(l["steps_per_s"] for l in part), 1))
+               steps_per_s_median=round(statistics.median(rates), 1) if rates else None)
     row.update({k2: _weighted(part, f"episode/{k2}") for k2 in ("tcr", "fall", "success")})
     out.append(row)
   return out
+
+
+def read_metrics(run_dir: str) -> list:
+  """The lines of ``RUN_DIR/metrics.jsonl``, in order."""
+  path = os.path.join(run_dir, "metrics.jsonl")
+  if not os.path.exists(path):
+    raise ValueError(f"run_dir={run_dir!r} is invalid: it holds no metrics.jsonl")
+  with open(path) as f:
+    return [json.loads(l) for l in f if l.strip()]
 
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:
@@ -114,11 +127,7 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   p.add_argument("--bins", type=int, default=None, metavar="STEPS",
                  help="also the rates per span of this many env steps (see above)")
   args = p.parse_args(argv)
-  path = os.path.join(args.run_dir, "metrics.jsonl")
-  if not os.path.exists(path):
-    raise ValueError(f"run_dir={args.run_dir!r} is invalid: it holds no metrics.jsonl")
-  with open(path) as f:
-    lines = [json.loads(l) for l in f if l.strip()]
+  lines = read_metrics(args.run_dir)
   out = summarize(lines, args.window)
   if args.bins is not None:
     out["bins"] = by_env_steps(lines, args.bins)

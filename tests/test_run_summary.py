@@ -74,22 +74,22 @@ def test_bins_give_the_rates_per_span_of_env_steps():
   bins = run_summary.by_env_steps(lines, 250)
   assert [b["env_steps"] for b in bins] == [[0, 250], [250, 500], [500, 750]]
   assert [b["iterations"] for b in bins] == [[1, 2], [3, 3], [4, 4]]
-  assert bins[0]["tcr"] == 0.2 and bins[0]["episodes"] == 1 and bins[0]["steps_per_s_median"] == 50.5
+  # the compiling first iteration (1.0 steps/s) is not in the median
+  assert bins[0]["tcr"] == 0.2 and bins[0]["episodes"] == 1 and bins[0]["steps_per_s_median"] == 100.0
   assert (bins[1]["tcr"], bins[1]["fall"], bins[1]["success"]) == (0.6, 0.0, 1.0)
   # a span whose iterations finished no episode has no rates
   assert run_summary.by_env_steps(lines[:1], 250)[0]["tcr"] is None
+  assert run_summary.by_env_steps(lines[:1], 250)[0]["steps_per_s_median"] is None
+  # a resumed call's first iteration is left out too
+  resumed = lines[:3] + [dict(_line(4, 400, 2.0, 3.0), first_iteration_includes_compile_s=5.0),
+                         _line(5, 450, 2.5, 90.0)]
+  assert run_summary.by_env_steps(resumed, 250)[1]["steps_per_s_median"] == 70.0
   s = run_summary.main([RESUMED_GPU_RUN, "--bins", "10000000"])
   assert len(s["bins"]) == 14 and s["bins"][0]["env_steps"] == [0, 10_000_000]
   assert sum(b["episodes"] for b in s["bins"]) == sum(
-      l.get("episodes") or 0 for c in run_summary.split_calls(_lines(RESUMED_GPU_RUN)) for l in c)
+      l.get("episodes") or 0 for l in run_summary.read_metrics(RESUMED_GPU_RUN))
   with pytest.raises(ValueError, match="bin_steps=0"):
     run_summary.by_env_steps(lines, 0)
-
-
-def _lines(run_dir):
-  import json
-  with open(os.path.join(run_dir, "metrics.jsonl")) as f:
-    return [json.loads(l) for l in f if l.strip()]
 
 
 def test_bad_input_raises():
