@@ -53,6 +53,19 @@ pack_run() {  # the run's small outputs come back; its checkpoints stay on the m
       "$rundir/metrics.jsonl" 2>> "$OUT/status.txt"
   fi
 }
+# seconds_for MAX SLACK: MINUTES (checked to lie in (0, MAX]) * 60 + SLACK, as
+# an integer; exits 2 naming the value otherwise. The value reaches Python as
+# an argument, never as code.
+seconds_for() {
+  local s
+  if ! s=$(python3 -c 'import math, sys
+m, top, slack = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+sys.exit(1) if not (math.isfinite(m) and 0 < m <= top) else print(int(m * 60 + slack))' \
+      "$MINUTES" "$1" "$2" 2>/dev/null); then
+    echo "MINUTES=$MINUTES: accepted range for $phase is (0, $1] minutes" >&2; exit 2
+  fi
+  echo "$s"
+}
 run() {  # log and run one piece; its status goes to $OUT/status.txt
   echo "+ $*" | tee -a "$OUT/status.txt"
   [ -n "${DRY_RUN:-}" ] && return 0
@@ -123,14 +136,17 @@ elif [ "$phase" = train ] || [ "$phase" = resume ]; then
   # The budget counts from the loop's start (after the reset: ~85 s on a
   # cold H100 on 2026-12-14), so a cold machine's first call gets 6 minutes,
   # the resume on the warm machine 6.5.
-  # MINUTES=M: a shorter call where the session's device time holds less;
-  # its timeout keeps the start-up (before the budget's clock starts: ~160 s
-  # cold for train, ~100 s for a resume).
+  # MINUTES=M: a shorter call where the session's device time holds less
+  # (never longer than the default: 520 s is the longest piece a 600 s
+  # command leaves room for); its timeout keeps the start-up (before the
+  # budget's clock starts: ~160 s cold for train, ~100 s for a resume).
   minutes=6 slack=160
   [ "$phase" = resume ] && minutes=6.5 slack=110
-  minutes="${MINUTES:-$minutes}"
   limit=520
-  [ -n "${MINUTES:-}" ] && limit=$(python3 -c "print(min(520, int(float('$minutes') * 60 + $slack)))")
+  if [ -n "${MINUTES:-}" ]; then  # at most the default: the limit is 520 s
+    limit=$(seconds_for "$minutes" "$slack") || exit 2
+    minutes="$MINUTES"
+  fi
   start=(--out "$rundir" --minutes "$minutes")
   [ "$phase" = resume ] && start=(--resume "$rundir" --minutes "$minutes")
   run timeout "$limit" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
@@ -155,11 +171,8 @@ elif [ "$phase" = resume_eval ]; then
   # (its timeout keeps the ~100 s of start-up and reload); never longer than
   # the default: the evaluation needs the rest of the command.
   if [ -n "${MINUTES:-}" ]; then
-    if ! python3 -c "import sys; sys.exit(not 0 < float('$MINUTES') <= $minutes)" 2>/dev/null; then
-      echo "MINUTES=$MINUTES: accepted range for resume_eval is (0, $minutes]" >&2; exit 2
-    fi
+    resume_s=$(seconds_for "$minutes" 105) || exit 2
     minutes="$MINUTES"
-    resume_s=$(python3 -c "print(int(float('$minutes') * 60 + 105))")
   fi
   run timeout "$resume_s" python -m mjx_loco.train --preset gpu --physics fast --variant "$variant" \
     --steps 150000000 --no-eval --no-progress ${train_flags[@]+"${train_flags[@]}"} \

@@ -309,6 +309,13 @@ def test_device_call_minutes_sizes_the_training_calls(tmp_path):
   for bad in ("9", "0", "x"):
     proc, logged = _dry_run("resume_eval", tmp_path / f"m_re{bad}", MINUTES=bad, NO_BASELINE="1")
     assert proc.returncode == 2 and f"MINUTES={bad}" in proc.stderr and not logged
+  # train and resume refuse the same way (a value past the default, not a
+  # number, or Python text: it reaches Python as an argument, never as code)
+  for i, (phase, bad) in enumerate((("train", "6.5"), ("resume", "7"), ("train", "nan"),
+                                    ("resume", "1') or print('x"))):
+    proc, logged = _dry_run(phase, tmp_path / f"m_bad{i}", MINUTES=bad)
+    assert proc.returncode == 2 and f"MINUTES={bad}: accepted range" in proc.stderr, proc.stderr
+    assert not logged
 
 
 def test_device_call_training_phases_take_the_variant(tmp_path):
