@@ -171,7 +171,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
                 reward: Optional[str] = None, physics: Optional[str] = None,
                 steering: Optional[float] = None, max_bearing_deg: Optional[float] = None,
-                **ppo_overrides) -> TrainConfig:
+                random_initial_phase: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -182,7 +182,10 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   (0, 1] (``pmtg.PMTGConfig.steering``: one more action entry that turns the
   trot); PMTG variants only.
   ``max_bearing_deg``: None (the preset's: 60 on cpu, 180 on gpu) or the
-  largest bearing of a target from the start heading, degrees in [0, 180]."""
+  largest bearing of a target from the start heading, degrees in [0, 180].
+  ``random_initial_phase``: None or False (every episode's TG starts at
+  phase 0) or True (a phase drawn from the reset key,
+  ``env.EnvConfig.random_initial_phase``)."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -197,6 +200,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["steering"] = steering
   if max_bearing_deg is not None:
     recipe["max_bearing_deg"] = max_bearing_deg
+  if random_initial_phase is not None:
+    recipe["random_initial_phase"] = random_initial_phase
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -257,6 +262,11 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                        "[0, 180] degrees")
     env_cfg = dataclasses.replace(env_cfg, terrain=dataclasses.replace(
         env_cfg.terrain, max_bearing=math.radians(max_bearing_deg)))
+  if random_initial_phase is not None:  # EnvConfig refuses a non-bool by name
+    if variant == "reactive" and random_initial_phase:
+      raise ValueError(f"random_initial_phase={random_initial_phase!r} is invalid for "
+                       "variant='reactive': accepted is False or None (no TG, no phase)")
+    env_cfg = dataclasses.replace(env_cfg, random_initial_phase=random_initial_phase)
   if num_envs is not None:
     if not (isinstance(num_envs, int) and num_envs >= 1):
       raise ValueError(f"num_envs={num_envs!r} is invalid: accepted range is [1, inf)")
@@ -694,6 +704,10 @@ def main(argv=None):
   p.add_argument("--max-bearing", type=float, default=None, metavar="DEG",
                  help="targets lie within +-DEG of the start heading, in [0, 180]; default: "
                       "the preset's (cpu: 60, gpu: 180, any direction)")
+  p.add_argument("--random-initial-phase", action="store_true", default=None,
+                 help="start every episode's TG at a phase drawn from the reset key (the "
+                      "legs start in different parts of the trot); default: phase 0, as "
+                      "the paper's PMTG; PMTG variants only")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -754,7 +768,7 @@ def main(argv=None):
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
-                    args.max_bearing, **overrides)
+                    args.max_bearing, args.random_initial_phase, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

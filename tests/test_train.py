@@ -271,6 +271,31 @@ def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkey
   assert train.make_config("cpu").env.terrain.max_bearing == pytest.approx(np.pi / 3)
 
 
+def test_random_initial_phase_reaches_the_env_and_the_recipe(monkeypatch):
+  from mjx_loco import checkpoint
+  assert not train.make_config("cpu").env.random_initial_phase      # phase 0 by default
+  # runs written before the option existed keep their recipe (and fingerprint)
+  assert "random_initial_phase" not in dict(train.make_config("cpu").recipe)
+  cfg = train.make_config("cpu", random_initial_phase=True)
+  assert cfg.env.random_initial_phase and ("random_initial_phase", True) in cfg.recipe
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json())
+  with pytest.raises(ValueError, match="random_initial_phase=True is invalid for "
+                                       "variant='reactive'"):
+    train.make_config("cpu", "reactive", random_initial_phase=True)
+  with pytest.raises(ValueError, match="random_initial_phase"):
+    train.make_config("cpu", random_initial_phase="yes")
+  seen = []
+  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
+      "env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880", "--random-initial-phase"])
+  train.main(["--steps", "122880"])
+  assert seen[0].env.random_initial_phase and not seen[1].env.random_initial_phase
+  assert "random_initial_phase" not in dict(seen[1].recipe)
+
+
 def test_reward_choice():
   """The shaped reward is each preset's default; ``paper`` is progress alone."""
   for preset in train.PRESETS:
