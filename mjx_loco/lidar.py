@@ -1194,7 +1194,13 @@ def ranges(cfg: LidarConfig, grid: GridConfig, mx, data, terrain: jax.Array,
 
 def ranges_batch(cfg: LidarConfig, grid: GridConfig, mx, data, terrains: jax.Array,
                  pyramids: Optional[HeightPyramid] = None) -> jax.Array:
-  """``ranges`` for a batch: ``data`` and ``terrains`` with a leading env axis."""
+  """``ranges`` for a batch: ``data`` and ``terrains`` with a leading env axis.
+
+  The fast path is one flat call over every env (the training step and
+  ``NavEnv.prepare``). Under an outer ``vmap`` (Brax's single-env API,
+  ``jax.vmap(env.reset)``, gives each call a batch of one) the numbers are
+  the same, but the first round's leftovers are compacted per outer element.
+  """
   origins, dirs = jax.vmap(lambda d: sensor_rays(cfg, mx, d))(data)
   d_terrain = raycast_heightfield_batch(terrains, grid, origins, dirs, cfg.max_range, pyramids)
   d_geoms = jax.vmap(lambda d, o, v: raycast_geoms(mx, d, o, v, cfg.mount_site))(
