@@ -24,6 +24,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import functools
+import math
 import warnings
 import weakref
 from typing import Any, Callable, Mapping, Optional, Tuple
@@ -79,7 +80,7 @@ class PPOConfig:
         raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, 1]")
     for name in ("learning_rate", "clipping_epsilon", "reward_scaling", "max_grad_norm"):
       v = getattr(self, name)
-      if not v > 0:
+      if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
         raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, inf)")
     for name in ("entropy_cost", "symmetry_cost"):
       v = getattr(self, name)

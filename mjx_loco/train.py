@@ -736,6 +736,11 @@ def main(argv=None):
                       "the left-right mirrored state is pulled towards the mirror of its mean "
                       "action (Yu et al. 2018; mjx_loco/symmetry.py). Default 0 (off: PPO's "
                       "loss alone)")
+  p.add_argument("--reward-scaling", type=float, default=None,
+                 help="factor on every reward inside PPO's loss (Brax's reward_scaling), > 0: "
+                      "the value targets shrink with it, the advantages are normalised "
+                      "anyway. Default 1 (the shaped reward's returns are in the hundreds, "
+                      "its fall penalty 300)")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
   p.add_argument("--minutes", type=float, default=None,
                  help="wall-clock budget of this call's training loop: when spent, end early "
@@ -764,7 +769,8 @@ def main(argv=None):
                                  ("discounting", args.discount),
                                  ("gae_lambda", args.gae_lambda),
                                  ("entropy_cost", args.entropy_cost),
-                                 ("symmetry_cost", args.symmetry_cost)) if v is not None}
+                                 ("symmetry_cost", args.symmetry_cost),
+                                 ("reward_scaling", args.reward_scaling)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,

@@ -145,6 +145,11 @@ def test_bad_settings_raise_before_compiling():
     ppo.PPOConfig(num_envs=0)
   with pytest.raises(ValueError, match="discounting"):
     ppo.PPOConfig(discounting=1.5)
+  for bad in (0.0, -1.0, float("inf"), float("nan")):
+    with pytest.raises(ValueError, match=r"reward_scaling=.* accepted range is \(0, inf\)"):
+      ppo.PPOConfig(reward_scaling=bad)
+  with pytest.raises(ValueError, match="max_grad_norm=inf"):
+    ppo.PPOConfig(max_grad_norm=float("inf"))
 
 
 SPLIT = r"""

@@ -296,6 +296,18 @@ def test_random_initial_phase_reaches_the_env_and_the_recipe(monkeypatch):
   assert "random_initial_phase" not in dict(seen[1].recipe)
 
 
+def test_reward_scaling_flag_reaches_ppo(monkeypatch):
+  seen = []
+  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
+      "env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880", "--reward-scaling", "0.01"])
+  train.main(["--steps", "122880"])
+  assert seen[0].ppo.reward_scaling == 0.01 and ("reward_scaling", 0.01) in seen[0].recipe
+  assert seen[1].ppo.reward_scaling == 1.0 and "reward_scaling" not in dict(seen[1].recipe)
+  with pytest.raises(ValueError, match="reward_scaling=0.0 is invalid"):
+    train.main(["--steps", "122880", "--reward-scaling", "0"])
+
+
 def test_reward_choice():
   """The shaped reward is each preset's default; ``paper`` is progress alone."""
   for preset in train.PRESETS:
