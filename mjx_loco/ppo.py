@@ -292,7 +292,8 @@ class Trainer:
       k, k_loss = jax.random.split(k)
       (_, metrics), grads = self._loss_and_grad(params, normalizer, batch, k_loss)
       updates, opt_state = self.optimizer.update(grads, opt_state, params)
-      return (opt_state, optax.apply_updates(params, updates), k), metrics
+      return (opt_state, optax.apply_updates(params, updates), k), dict(
+          metrics, **gradient_metrics(grads, cfg.max_grad_norm))
 
     def epoch(carry, _):
       opt_state, params, k = carry
@@ -313,6 +314,19 @@ class Trainer:
     new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
                               env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
     return new_state, env_state, metrics
+
+
+def gradient_metrics(grads, max_grad_norm: float) -> dict:
+  """The minibatch gradient's global norm before clipping, its policy and
+  value parts, and 1.0 where ``clip_by_global_norm`` scaled it down.
+
+  Why log them: one clip covers both networks, so where the value loss's
+  gradient is large (a fall penalty the critic did not foresee) the policy's
+  share of the step shrinks with it."""
+  norm = optax.global_norm(grads)
+  return {"grad_norm": norm, "grad_norm_policy": optax.global_norm(grads.policy),
+          "grad_norm_value": optax.global_norm(grads.value),
+          "grad_clipped": (norm > max_grad_norm).astype(jnp.float32)}
 
 
 def mirror_means(policy_network, normalizer_params, policy_params, obs, mirror_obs, mirror_act):

@@ -52,6 +52,20 @@ def test_training_improves_the_toy_return(trainer):
   assert ppo.env_steps_of(state) == 40 * CFG.steps_per_iteration
   assert all(np.isfinite(m["total_loss"]) for m in metrics)
   assert sum(m["episodes"] for m in metrics) > 0
+  for m in metrics:  # means over minibatches of norms: the whole lies between
+    p, v = m["grad_norm_policy"], m["grad_norm_value"]  # its larger part and their sum
+    assert p > 0 and v > 0 and max(p, v) * (1 - 1e-5) <= m["grad_norm"] <= (p + v) * (1 + 1e-5)
+    assert 0.0 <= m["grad_clipped"] <= 1.0
+
+
+def test_gradient_metrics_split_the_norm_and_flag_the_clip():
+  from brax.training.agents.ppo import losses as ppo_losses
+  grads = ppo_losses.PPONetworkParams(policy={"w": np.array([3.0, 0.0])},
+                                      value={"w": np.array([[4.0]])})
+  m = jax.tree_util.tree_map(float, ppo.gradient_metrics(grads, max_grad_norm=1.0))
+  assert m == {"grad_norm": 5.0, "grad_norm_policy": 3.0, "grad_norm_value": 4.0,
+               "grad_clipped": 1.0}
+  assert float(ppo.gradient_metrics(grads, max_grad_norm=5.0)["grad_clipped"]) == 0.0
 
 
 def test_the_step_count_passes_int32_and_uint32(trainer):
