@@ -25,6 +25,8 @@
 #                                   # --steering), in runs/g10[_<variant>][_d<g>]_s<k>
 #   SYMMETRY=1 bash benchmarks/device_call.sh train  # the mirror symmetry loss (train
 #                                   # --symmetry-cost), in runs/g10[...][_s<k>]_m<w>
+#   REWARD_SCALING=0.01 bash benchmarks/device_call.sh train  # rewards x 0.01 in PPO's
+#                                   # loss (train --reward-scaling), in runs/g10[...]_r<f>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -103,6 +105,12 @@ fi
 if [ -n "${SYMMETRY:-}" ]; then
   train_flags+=(--symmetry-cost "$SYMMETRY")
   rundir="${rundir}_m$SYMMETRY"
+fi
+# REWARD_SCALING: the factor on the rewards in PPO's loss (train
+# --reward-scaling), likewise.
+if [ -n "${REWARD_SCALING:-}" ]; then
+  train_flags+=(--reward-scaling "$REWARD_SCALING")
+  rundir="${rundir}_r$REWARD_SCALING"
 fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
