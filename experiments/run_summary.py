@@ -85,12 +85,18 @@ def summarize(lines: Sequence[dict], window: int = 30) -> dict:
   return out
 
 
+# ppo.gradient_metrics and the value loss, per iteration (means over its
+# minibatches): in a span, their mean over its iterations.
+OPTIMISER_KEYS = ("grad_norm", "grad_norm_policy", "grad_norm_value", "grad_clipped", "v_loss")
+
+
 def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   """Episode-weighted tcr, fall and success of the training episodes per
   span [k * bin_steps, (k + 1) * bin_steps) of env steps (a line counts
   where its iteration ended); spans no line ended in are left out. The
   median steps/s leaves out each call's compiling first iteration, as
-  ``summarize`` does (None in a span that holds nothing else)."""
+  ``summarize`` does (None in a span that holds nothing else). Where the
+  lines have them, the span's mean of ``OPTIMISER_KEYS`` too."""
   if not (isinstance(bin_steps, int) and bin_steps >= 1):
     raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
   firsts = {id(c[0]) for c in split_calls(lines)}
@@ -106,6 +112,10 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
                episodes=sum(l.get("episodes") or 0 for l in part),
                steps_per_s_median=round(statistics.median(rates), 1) if rates else None)
     row.update({k2: _weighted(part, f"episode/{k2}") for k2 in ("tcr", "fall", "success")})
+    for k2 in OPTIMISER_KEYS:  # runs before the gradient metrics existed lack them
+      vals = [l[k2] for l in part if l.get(k2) is not None]
+      if vals:
+        row[k2] = round(statistics.fmean(vals), 4)
     out.append(row)
   return out
 

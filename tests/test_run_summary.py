@@ -90,6 +90,14 @@ def test_bins_give_the_rates_per_span_of_env_steps():
       l.get("episodes") or 0 for l in run_summary.read_metrics(RESUMED_GPU_RUN))
   with pytest.raises(ValueError, match="bin_steps=0"):
     run_summary.by_env_steps(lines, 0)
+  # lines without the gradient metrics (older runs) give none; with them,
+  # each span holds their mean over its iterations
+  assert "grad_norm" not in bins[0]
+  graded = [dict(l, grad_norm=g, grad_clipped=c) for l, g, c in zip(lines, (2.0, 4.0, 9.0, 1.0),
+                                                                      (1.0, 0.0, 1.0, 0.5))]
+  gbins = run_summary.by_env_steps(graded, 250)
+  assert [b["grad_norm"] for b in gbins] == [3.0, 9.0, 1.0]
+  assert [b["grad_clipped"] for b in gbins] == [0.5, 1.0, 0.5] and "grad_norm_value" not in gbins[0]
 
 
 def test_bad_input_raises():
