@@ -323,9 +323,9 @@ def gradient_metrics(grads, max_grad_norm: float) -> dict:
   Why log them: one clip covers both networks, so where the value loss's
   gradient is large (a fall penalty the critic did not foresee) the policy's
   share of the step shrinks with it."""
-  norm = optax.global_norm(grads)
-  return {"grad_norm": norm, "grad_norm_policy": optax.global_norm(grads.policy),
-          "grad_norm_value": optax.global_norm(grads.value),
+  policy, value = optax.global_norm(grads.policy), optax.global_norm(grads.value)
+  norm = jnp.hypot(policy, value)  # the two networks are the whole tree
+  return {"grad_norm": norm, "grad_norm_policy": policy, "grad_norm_value": value,
           "grad_clipped": (norm > max_grad_norm).astype(jnp.float32)}
 
 
