@@ -27,6 +27,8 @@
 #                                   # --symmetry-cost), in runs/g10[...][_s<k>]_m<w>
 #   REWARD_SCALING=0.01 bash benchmarks/device_call.sh train  # rewards x 0.01 in PPO's
 #                                   # loss (train --reward-scaling), in runs/g10[...]_r<f>
+#   MAX_GRAD_NORM=100 bash benchmarks/device_call.sh train  # the gradient-norm cap
+#                                   # (train --max-grad-norm), in runs/g10[...]_g<c>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -111,6 +113,12 @@ fi
 if [ -n "${REWARD_SCALING:-}" ]; then
   train_flags+=(--reward-scaling "$REWARD_SCALING")
   rundir="${rundir}_r$REWARD_SCALING"
+fi
+# MAX_GRAD_NORM: the cap on each minibatch's gradient norm (train
+# --max-grad-norm), likewise.
+if [ -n "${MAX_GRAD_NORM:-}" ]; then
+  train_flags+=(--max-grad-norm "$MAX_GRAD_NORM")
+  rundir="${rundir}_g$MAX_GRAD_NORM"
 fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 

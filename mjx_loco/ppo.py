@@ -25,6 +25,7 @@ import concurrent.futures
 import dataclasses
 import functools
 import math
+import numbers
 import warnings
 import weakref
 from typing import Any, Callable, Mapping, Optional, Tuple
@@ -67,6 +68,18 @@ class PPOConfig:
   symmetry_cost: float = 0.0
 
   def __post_init__(self):
+    # Numbers from numpy (a sweep's np.logspace, a loaded array) are accepted
+    # and stored as Python numbers, so a config's JSON recipe and fingerprint
+    # do not depend on where a value came from. Bools are refused: True is an
+    # int to Python, never a learning rate.
+    for f in dataclasses.fields(self):
+      v = getattr(self, f.name)
+      if isinstance(v, (bool, np.bool_)):
+        if f.type not in (bool, "bool"):
+          raise ValueError(f"{f.name}={v!r} is invalid: a number is expected, not a bool")
+        object.__setattr__(self, f.name, bool(v))
+      elif isinstance(v, np.generic) and isinstance(v, numbers.Real):
+        object.__setattr__(self, f.name, int(v) if isinstance(v, numbers.Integral) else float(v))
     for name in ("num_envs", "unroll_length", "num_minibatches", "num_updates_per_batch"):
       v = getattr(self, name)
       if not (isinstance(v, int) and v >= 1):
@@ -76,7 +89,7 @@ class PPOConfig:
                        f"num_envs={self.num_envs} (minibatches split the environments)")
     for name in ("discounting", "gae_lambda"):
       v = getattr(self, name)
-      if not 0.0 < v <= 1.0:
+      if not (isinstance(v, (int, float)) and 0.0 < v <= 1.0):
         raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, 1]")
     for name in ("learning_rate", "clipping_epsilon", "reward_scaling", "max_grad_norm"):
       v = getattr(self, name)
@@ -84,7 +97,7 @@ class PPOConfig:
         raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, inf)")
     for name in ("entropy_cost", "symmetry_cost"):
       v = getattr(self, name)
-      if not (isinstance(v, (int, float)) and v >= 0):
+      if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
         raise ValueError(f"{name}={v!r} is invalid: accepted range is [0, inf)")
 
   @property

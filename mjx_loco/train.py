@@ -741,6 +741,11 @@ def main(argv=None):
                       "the value targets shrink with it, the advantages are normalised "
                       "anyway. Default 1 (the shaped reward's returns are in the hundreds, "
                       "its fall penalty 300)")
+  p.add_argument("--max-grad-norm", type=float, default=None,
+                 help="cap on the global norm of each minibatch's gradient (policy and "
+                      "value together), > 0, before Adam. Default 1 (MuJoCo Playground's PPO "
+                      "configs; Brax's own default is no clip); with the shaped reward nearly every minibatch exceeds it "
+                      "(grad_clipped in metrics.jsonl)")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
   p.add_argument("--minutes", type=float, default=None,
                  help="wall-clock budget of this call's training loop: when spent, end early "
@@ -770,7 +775,8 @@ def main(argv=None):
                                  ("gae_lambda", args.gae_lambda),
                                  ("entropy_cost", args.entropy_cost),
                                  ("symmetry_cost", args.symmetry_cost),
-                                 ("reward_scaling", args.reward_scaling)) if v is not None}
+                                 ("reward_scaling", args.reward_scaling),
+                                 ("max_grad_norm", args.max_grad_norm)) if v is not None}
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,

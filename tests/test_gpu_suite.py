@@ -352,6 +352,9 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
   _, logged = _dry_run("resume_eval", tmp_path / "r_eval", REWARD_SCALING="0.01", NO_BASELINE="1")
   assert logged[0][logged[0].index("--reward-scaling") + 1] == "0.01"
   assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_r0.01" == logged[1][4]
+  _, logged = _dry_run("train", tmp_path / "g_train", SYMMETRY="1", MAX_GRAD_NORM="100")
+  assert logged[0][logged[0].index("--max-grad-norm") + 1] == "100"
+  assert logged[0][logged[0].index("--out") + 1] == "runs/g10_m1_g100"
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 

@@ -1,5 +1,7 @@
 """The PPO loop's mechanics on a toy env: learning, checkpoint resume, device split."""
 
+import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -164,6 +166,29 @@ def test_bad_settings_raise_before_compiling():
       ppo.PPOConfig(reward_scaling=bad)
   with pytest.raises(ValueError, match="max_grad_norm=inf"):
     ppo.PPOConfig(max_grad_norm=float("inf"))
+  for bad in (float("inf"), float("nan"), -1e-3):
+    with pytest.raises(ValueError, match=r"symmetry_cost=.* accepted range is \[0, inf\)"):
+      ppo.PPOConfig(symmetry_cost=bad)
+  with pytest.raises(ValueError, match="gae_lambda='0.9' is invalid"):
+    ppo.PPOConfig(gae_lambda="0.9")
+  # True is an int to Python, never a number of envs or a learning rate.
+  for name in ("num_envs", "learning_rate", "max_grad_norm"):
+    with pytest.raises(ValueError, match=f"{name}=True is invalid: a number is expected"):
+      ppo.PPOConfig(**{name: True})
+
+
+def test_numpy_numbers_are_stored_as_python_numbers():
+  # A sweep's np.float32 learning rate is accepted, and the config holds a
+  # Python float, so its JSON recipe reads the same whatever made the value.
+  cfg = ppo.PPOConfig(num_envs=np.int64(8), learning_rate=np.float32(1e-3),
+                      max_grad_norm=np.float64(10.0), normalize_advantage=np.bool_(False))
+  assert type(cfg.num_envs) is int and cfg.num_envs == 8
+  assert type(cfg.learning_rate) is float and cfg.learning_rate == pytest.approx(1e-3)
+  assert type(cfg.max_grad_norm) is float and type(cfg.normalize_advantage) is bool
+  assert cfg.normalize_advantage is False
+  assert json.loads(json.dumps(dataclasses.asdict(cfg)))["learning_rate"] == cfg.learning_rate
+  with pytest.raises(ValueError, match="learning_rate=0.0 is invalid"):
+    ppo.PPOConfig(learning_rate=np.float32(0.0))
 
 
 SPLIT = r"""

@@ -308,6 +308,19 @@ def test_reward_scaling_flag_reaches_ppo(monkeypatch):
     train.main(["--steps", "122880", "--reward-scaling", "0"])
 
 
+def test_max_grad_norm_flag_reaches_ppo(monkeypatch):
+  seen = []
+  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
+      "env_steps": 0, "out_dir": "x"})
+  train.main(["--steps", "122880", "--max-grad-norm", "100"])
+  train.main(["--steps", "122880"])
+  assert seen[0].ppo.max_grad_norm == 100.0 and ("max_grad_norm", 100.0) in seen[0].recipe
+  assert seen[1].ppo.max_grad_norm == 1.0 and "max_grad_norm" not in dict(seen[1].recipe)
+  for bad in ("0", "-1", "inf", "nan"):
+    with pytest.raises(ValueError, match=r"max_grad_norm=.* accepted range is \(0, inf\)"):
+      train.main(["--steps", "122880", "--max-grad-norm", bad])
+
+
 def test_reward_choice():
   """The shaped reward is each preset's default; ``paper`` is progress alone."""
   for preset in train.PRESETS:
