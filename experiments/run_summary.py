@@ -92,8 +92,10 @@ OPTIMISER_KEYS = ("grad_norm", "grad_norm_policy", "grad_norm_value", "grad_clip
 
 def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   """Episode-weighted tcr, fall and success of the training episodes per
-  span [k * bin_steps, (k + 1) * bin_steps) of env steps (a line counts
-  where its iteration ended); spans no line ended in are left out. The
+  span (k * bin_steps, (k + 1) * bin_steps] of env steps (a line counts
+  where its iteration ended: an iteration that ends on a span's last step
+  collected its steps inside that span, not the next); spans no line ended
+  in are left out. The
   median steps/s leaves out each call's compiling first iteration, as
   ``summarize`` does (None in a span that holds nothing else). Where the
   lines have them, the span's mean of ``OPTIMISER_KEYS`` too."""
@@ -102,7 +104,7 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   firsts = {id(c[0]) for c in split_calls(lines)}
   groups = {}
   for l in lines:
-    groups.setdefault(l["env_steps"] // bin_steps, []).append(l)
+    groups.setdefault(max(l["env_steps"] - 1, 0) // bin_steps, []).append(l)
   out = []
   for k in sorted(groups):
     part = groups[k]

@@ -90,6 +90,14 @@ def test_bins_give_the_rates_per_span_of_env_steps():
       l.get("episodes") or 0 for l in run_summary.read_metrics(RESUMED_GPU_RUN))
   with pytest.raises(ValueError, match="bin_steps=0"):
     run_summary.by_env_steps(lines, 0)
+  # an iteration that ends on a span's last step belongs to that span: the
+  # CPU preset's 256-step iterations end on every 20,480-step boundary, and
+  # the final one must not open a span of its own past the run's end
+  edge = [_line(1, 250, 10.0, 1.0), _line(2, 500, 11.0, 100.0, 1, 0.4, 0.0, 0.0),
+          _line(3, 750, 12.0, 100.0, 1, 0.8, 0.0, 1.0)]
+  ebins = run_summary.by_env_steps(edge, 250)
+  assert [b["iterations"] for b in ebins] == [[1, 1], [2, 2], [3, 3]]
+  assert ebins[-1]["env_steps"] == [500, 750] and ebins[-1]["tcr"] == 0.8
   # lines without the gradient metrics (older runs) give none; with them,
   # each span holds their mean over its iterations
   assert "grad_norm" not in bins[0]
