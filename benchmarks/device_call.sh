@@ -29,6 +29,8 @@
 #                                   # loss (train --reward-scaling), in runs/g10[...]_r<f>
 #   MAX_GRAD_NORM=100 bash benchmarks/device_call.sh train  # the gradient-norm cap
 #                                   # (train --max-grad-norm), in runs/g10[...]_g<c>
+#   RANDOM_PHASE=1 bash benchmarks/device_call.sh train  # random initial TG phase
+#                                   # (train --random-initial-phase), in runs/g10[...]_p
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -120,6 +122,13 @@ if [ -n "${MAX_GRAD_NORM:-}" ]; then
   train_flags+=(--max-grad-norm "$MAX_GRAD_NORM")
   rundir="${rundir}_g$MAX_GRAD_NORM"
 fi
+# RANDOM_PHASE=1: every episode's TG starts at a random phase (train
+# --random-initial-phase), in runs/g10[...]_p.
+case "${RANDOM_PHASE:-}" in
+  "") ;;
+  1) train_flags+=(--random-initial-phase); rundir="${rundir}_p" ;;
+  *) echo "RANDOM_PHASE=$RANDOM_PHASE: accepted 1 (or unset)" >&2; exit 2 ;;
+esac
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then

@@ -355,6 +355,12 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
   _, logged = _dry_run("train", tmp_path / "g_train", SYMMETRY="1", MAX_GRAD_NORM="100")
   assert logged[0][logged[0].index("--max-grad-norm") + 1] == "100"
   assert logged[0][logged[0].index("--out") + 1] == "runs/g10_m1_g100"
+  _, logged = _dry_run("resume_eval", tmp_path / "p_eval", STEERING="0.5", SYMMETRY="1",
+                       RANDOM_PHASE="1", NO_BASELINE="1")
+  assert "--random-initial-phase" in logged[0]
+  assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5_m1_p" == logged[1][4]
+  bad, logged = _dry_run("train", tmp_path / "p_bad", RANDOM_PHASE="yes")
+  assert bad.returncode == 2 and "RANDOM_PHASE=yes" in bad.stderr and not logged
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 
