@@ -707,7 +707,9 @@ def main(argv=None):
   p.add_argument("--random-initial-phase", action="store_true", default=None,
                  help="start every episode's TG at a phase drawn from the reset key (the "
                       "legs start in different parts of the trot); default: phase 0, as "
-                      "the paper's PMTG; PMTG variants only")
+                      "the paper's PMTG; PMTG variants only. On the CPU preset, with "
+                      "--steering 0.5 --symmetry-cost 1, it closed the left-right gap of the "
+                      "phase-0 start (experiments/results/steer_symmetry_cpu_60deg_2026-12-21)")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
