@@ -746,8 +746,9 @@ def main(argv=None):
   p.add_argument("--max-grad-norm", type=float, default=None,
                  help="cap on the global norm of each minibatch's gradient (policy and "
                       "value together), > 0, before Adam. Default 1 (MuJoCo Playground's PPO "
-                      "configs; Brax's own default is no clip); with the shaped reward nearly every minibatch exceeds it "
-                      "(grad_clipped in metrics.jsonl)")
+                      "configs; Brax's own default is no clip); in the CPU preset's runs "
+                      "with the shaped reward every minibatch exceeded it (grad_clipped "
+                      "in metrics.jsonl)")
   p.add_argument("--checkpoint-every", type=int, default=None, help="iterations between checkpoints")
   p.add_argument("--minutes", type=float, default=None,
                  help="wall-clock budget of this call's training loop: when spent, end early "
