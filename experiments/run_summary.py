@@ -96,9 +96,9 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   where its iteration ended: an iteration that ends on a span's last step
   collected its steps inside that span, not the next); spans no line ended
   in are left out. The median steps/s leaves out each call's compiling
-  first iteration, as
-  ``summarize`` does (None in a span that holds nothing else). Where the
-  lines have them, the span's mean of ``OPTIMISER_KEYS`` too."""
+  first iteration, as ``summarize`` does (None in a span that holds
+  nothing else). Where the lines have them, the span's mean of
+  ``OPTIMISER_KEYS`` too."""
   if not (isinstance(bin_steps, int) and bin_steps >= 1):
     raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
   firsts = {id(c[0]) for c in split_calls(lines)}
