@@ -196,13 +196,21 @@ def test_cli_passes_the_background_compile_and_overwrite_choices(monkeypatch):
   assert seen == [(True, False), (False, False), (True, True)]
 
 
-def test_cli_ppo_flags_reach_the_config_or_raise(monkeypatch):
-  """``--discount``, ``--gae-lambda``, ``--entropy-cost`` and ``--symmetry-cost`` set PPO's
-  fields (and the recipe a resume checks); bad values raise before anything
-  compiles."""
+@pytest.fixture
+def main_configs(monkeypatch):
+  """The TrainConfig each ``train.main`` call builds, in order; nothing is
+  trained or compiled."""
   seen = []
   monkeypatch.setattr(train, "train", lambda cfg, *a, **k: seen.append(cfg) or {
       "env_steps": 0, "out_dir": "x"})
+  return seen
+
+
+def test_cli_ppo_flags_reach_the_config_or_raise(main_configs):
+  """``--discount``, ``--gae-lambda``, ``--entropy-cost`` and ``--symmetry-cost`` set PPO's
+  fields (and the recipe a resume checks); bad values raise before anything
+  compiles."""
+  seen = main_configs
   train.main(["--steps", "122880", "--discount", "0.995", "--gae-lambda", "0.9",
               "--entropy-cost", "0.01", "--symmetry-cost", "0.5"])
   ppo_cfg = seen[0].ppo
@@ -249,7 +257,7 @@ def test_config_rebuilds_from_its_recipe():
   assert again.env.reward == cfg.env.reward == train.reward_config("paper")
 
 
-def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkeypatch):
+def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(main_configs):
   from mjx_loco import checkpoint, pmtg
   cfg = train.make_config("gpu", steering=0.5)
   assert cfg.env.pmtg.steering == 0.5 and pmtg.action_size(cfg.env.pmtg) == 17
@@ -261,9 +269,7 @@ def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkey
   again = train.make_config(**{k: v for k, v in recipe})
   assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
       cfg.to_json())
-  seen = []
-  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
-      "env_steps": 0, "out_dir": "x"})
+  seen = main_configs
   train.main(["--steps", "122880", "--steering", "0.25"])
   assert seen[0].env.pmtg.steering == 0.25 and ("steering", 0.25) in seen[0].recipe
   train.main(["--steps", "122880", "--max-bearing", "180"])
@@ -271,7 +277,7 @@ def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(monkey
   assert train.make_config("cpu").env.terrain.max_bearing == pytest.approx(np.pi / 3)
 
 
-def test_random_initial_phase_reaches_the_env_and_the_recipe(monkeypatch):
+def test_random_initial_phase_reaches_the_env_and_the_recipe(main_configs):
   from mjx_loco import checkpoint
   assert not train.make_config("cpu").env.random_initial_phase      # phase 0 by default
   # runs written before the option existed keep their recipe (and fingerprint)
@@ -287,38 +293,27 @@ def test_random_initial_phase_reaches_the_env_and_the_recipe(monkeypatch):
     train.make_config("cpu", "reactive", random_initial_phase=True)
   with pytest.raises(ValueError, match="random_initial_phase"):
     train.make_config("cpu", random_initial_phase="yes")
-  seen = []
-  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
-      "env_steps": 0, "out_dir": "x"})
+  seen = main_configs
   train.main(["--steps", "122880", "--random-initial-phase"])
   train.main(["--steps", "122880"])
   assert seen[0].env.random_initial_phase and not seen[1].env.random_initial_phase
   assert "random_initial_phase" not in dict(seen[1].recipe)
 
 
-def test_reward_scaling_flag_reaches_ppo(monkeypatch):
-  seen = []
-  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
-      "env_steps": 0, "out_dir": "x"})
-  train.main(["--steps", "122880", "--reward-scaling", "0.01"])
+@pytest.mark.parametrize("flag, field, value, default, bad", [
+    ("--reward-scaling", "reward_scaling", 0.01, 1.0, ("0",)),
+    ("--max-grad-norm", "max_grad_norm", 100.0, 1.0, ("0", "-1", "inf", "nan")),
+])
+def test_ppo_scale_flags_reach_ppo_and_the_recipe_only_when_given(main_configs, flag, field,
+                                                                 value, default, bad):
+  train.main(["--steps", "122880", flag, str(value)])
   train.main(["--steps", "122880"])
-  assert seen[0].ppo.reward_scaling == 0.01 and ("reward_scaling", 0.01) in seen[0].recipe
-  assert seen[1].ppo.reward_scaling == 1.0 and "reward_scaling" not in dict(seen[1].recipe)
-  with pytest.raises(ValueError, match="reward_scaling=0.0 is invalid"):
-    train.main(["--steps", "122880", "--reward-scaling", "0"])
-
-
-def test_max_grad_norm_flag_reaches_ppo(monkeypatch):
-  seen = []
-  monkeypatch.setattr(train, "train", lambda c, *a, **k: seen.append(c) or {
-      "env_steps": 0, "out_dir": "x"})
-  train.main(["--steps", "122880", "--max-grad-norm", "100"])
-  train.main(["--steps", "122880"])
-  assert seen[0].ppo.max_grad_norm == 100.0 and ("max_grad_norm", 100.0) in seen[0].recipe
-  assert seen[1].ppo.max_grad_norm == 1.0 and "max_grad_norm" not in dict(seen[1].recipe)
-  for bad in ("0", "-1", "inf", "nan"):
-    with pytest.raises(ValueError, match=r"max_grad_norm=.* accepted range is \(0, inf\)"):
-      train.main(["--steps", "122880", "--max-grad-norm", bad])
+  assert getattr(main_configs[0].ppo, field) == value and (field, value) in main_configs[0].recipe
+  assert getattr(main_configs[1].ppo, field) == default
+  assert field not in dict(main_configs[1].recipe)
+  for v in bad:
+    with pytest.raises(ValueError, match=rf"{field}=.* is invalid: accepted range is \(0, inf\)"):
+      train.main(["--steps", "122880", flag, v])
 
 
 def test_reward_choice():
