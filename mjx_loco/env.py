@@ -202,6 +202,7 @@ from brax.envs.base import Env, State, Wrapper
 from mujoco import mjx
 
 from mjx_loco import heightfield, lidar, pmtg, robot, terrain
+from mjx_loco.config_numbers import store_python_numbers
 from mjx_loco.heightfield import GridConfig
 
 ACTION_OFFSETS = ("none", "open_loop_gait")
@@ -273,6 +274,7 @@ class RewardConfig:
   torque: float = 0.0
 
   def __post_init__(self):
+    store_python_numbers(self)
     for f in dataclasses.fields(self):
       _check_real(f"reward.{f.name}", getattr(self, f.name), -1e6, 1e6)
 
@@ -300,6 +302,7 @@ class CurriculumConfig:
   demote_tcr: float = 0.4
 
   def __post_init__(self):
+    store_python_numbers(self)
     if not isinstance(self.enabled, bool):
       raise _err("curriculum.enabled", self.enabled, "True or False")
     _check_int("curriculum.levels", self.levels, 2 if self.enabled else 1, 1000)
@@ -393,6 +396,7 @@ class EnvConfig:
   reset_capacity: float = 0.0625
 
   def __post_init__(self):
+    store_python_numbers(self)
     checks = (("terrain", terrain.TerrainConfig), ("physics", robot.PhysicsConfig),
               ("pmtg", pmtg.PMTGConfig), ("lidar", lidar.LidarConfig),
               ("reward", RewardConfig), ("curriculum", CurriculumConfig))

@@ -31,6 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_loco.config_numbers import store_python_numbers
+
 
 def _positive(name: str, value: float) -> None:
   real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
@@ -59,10 +61,7 @@ class GridConfig:
   base: float = 0.2
 
   def __post_init__(self):
-    for f in dataclasses.fields(self):   # numpy scalars -> Python floats (hash, repr, math)
-      value = getattr(self, f.name)
-      if isinstance(value, (np.integer, np.floating)):
-        object.__setattr__(self, f.name, float(value))
+    store_python_numbers(self)   # numpy scalars -> Python floats (hash, repr, math)
     _positive("size_x", self.size_x)
     _positive("size_y", self.size_y)
     _positive("cell", self.cell)

@@ -141,6 +141,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from mjx_loco.config_numbers import store_python_numbers
 from mjx_loco.heightfield import GridConfig
 
 # ----------------------------------------------------------------------------
@@ -192,6 +193,7 @@ class LidarConfig:
   history_len: int = 1
 
   def __post_init__(self):
+    store_python_numbers(self)
     _check_int("channels", self.channels, 1, 256)
     _check_float("vertical_fov_deg", self.vertical_fov_deg, 0.0, 180.0)
     _check_int("azimuths", self.azimuths, 1, 36000)

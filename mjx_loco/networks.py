@@ -31,6 +31,8 @@ from brax.training.acme import running_statistics
 from brax.training.agents.ppo import networks as ppo_networks
 from flax import linen
 
+from mjx_loco.config_numbers import store_python_numbers
+
 LIDAR_KEY = "lidar"
 PROPRIO_KEY = "proprio"
 TARGET_KEY = "target"
@@ -61,6 +63,7 @@ class NetworkConfig:
   policy_head_init_scale: float = 0.01
 
   def __post_init__(self):
+    store_python_numbers(self)
     _sizes("encoder_sizes", self.encoder_sizes)
     _sizes("policy_sizes", self.policy_sizes)
     _sizes("value_sizes", self.value_sizes)

@@ -87,6 +87,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import robot
+from mjx_loco.config_numbers import store_python_numbers
 
 TWO_PI = 2.0 * math.pi
 LINK_LENGTH = 0.25  # thigh = calf length, FACTS.md section 3
@@ -177,6 +178,7 @@ class PMTGConfig:
   center_swing: float = 0.0
 
   def __post_init__(self):
+    store_python_numbers(self)
     if self.action_mode not in ACTION_MODES:
       raise ValueError(f"action_mode={self.action_mode!r} is invalid: accepted values are {ACTION_MODES}")
     if self.gait not in GAITS:

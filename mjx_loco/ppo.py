@@ -25,7 +25,6 @@ import concurrent.futures
 import dataclasses
 import functools
 import math
-import numbers
 import warnings
 import weakref
 from typing import Any, Callable, Mapping, Optional, Tuple
@@ -42,6 +41,7 @@ from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
 
 from mjx_loco import compat, networks
+from mjx_loco.config_numbers import store_python_numbers
 
 AXIS = "devices"
 
@@ -68,18 +68,10 @@ class PPOConfig:
   symmetry_cost: float = 0.0
 
   def __post_init__(self):
-    # Numbers from numpy (a sweep's np.logspace, a loaded array) are accepted
-    # and stored as Python numbers, so a config's JSON recipe and fingerprint
-    # do not depend on where a value came from. Bools are refused: True is an
-    # int to Python, never a learning rate.
-    for f in dataclasses.fields(self):
-      v = getattr(self, f.name)
-      if isinstance(v, (bool, np.bool_)):
-        if f.type not in (bool, "bool"):
-          raise ValueError(f"{f.name}={v!r} is invalid: a number is expected, not a bool")
-        object.__setattr__(self, f.name, bool(v))
-      elif isinstance(v, np.generic) and isinstance(v, numbers.Real):
-        object.__setattr__(self, f.name, int(v) if isinstance(v, numbers.Integral) else float(v))
+    # A sweep's numpy numbers are stored as Python ones and bools are refused
+    # (config_numbers), so the JSON recipe and fingerprint do not depend on
+    # where a value came from.
+    store_python_numbers(self)
     for name in ("num_envs", "unroll_length", "num_minibatches", "num_updates_per_batch"):
       v = getattr(self, name)
       if not (isinstance(v, int) and v >= 1):

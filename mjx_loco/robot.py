@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from mjx_loco.config_numbers import store_python_numbers
 from mjx_loco.heightfield import GridConfig
 
 MODEL_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
@@ -94,6 +95,7 @@ class PhysicsConfig:
   armature: float = 0.005
 
   def __post_init__(self):
+    store_python_numbers(self)
     if not (isinstance(self.physics_dt, (int, float)) and 0 < self.physics_dt <= 0.01):
       raise ValueError(f"physics_dt={self.physics_dt!r} is invalid: accepted range is (0, 0.01] s")
     if not (isinstance(self.action_repeat, int) and 1 <= self.action_repeat <= 1000):

@@ -107,6 +107,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import heightfield, terrain
+from mjx_loco.config_numbers import store_python_numbers
 from mjx_loco.env import ObstaclePaths, longest_time_limit, obstacle_xy
 from mjx_loco.heightfield import GridConfig
 from mjx_loco.terrain import Bounds, TerrainConfig
@@ -179,6 +180,9 @@ class MazeConfig:
   wall_height: float = 1.0
   loop_fraction: float = 0.08   # share of the tree's closed inner walls knocked out
 
+  def __post_init__(self):
+    store_python_numbers(self)
+
 
 @dataclasses.dataclass(frozen=True)
 class MountainConfig:
@@ -193,6 +197,9 @@ class MountainConfig:
   trail_swing: float = 1.2         # lateral reach of the corners (m)
   trail_relief: float = 0.06       # texture on the trail (m, span)
   rock_relief: float = 0.35        # rocks off the trail (m, span)
+
+  def __post_init__(self):
+    store_python_numbers(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,6 +217,9 @@ class OfficeConfig:
   furniture_clearance: float = 0.7  # furniture keeps this far from start, target and doors (m)
   extra_doors: float = 0.3          # office_2: chance of a door on a wall off the spanning tree
 
+  def __post_init__(self):
+    store_python_numbers(self)
+
 
 @dataclasses.dataclass(frozen=True)
 class PeopleConfig:
@@ -219,6 +229,9 @@ class PeopleConfig:
   count: int = 6                 # people (<= slots) before the clearance rule
   speed: Bounds = Bounds(0.4, 1.0)   # m/s
   clearance: float = 1.0         # a path coming closer to start or target is dropped (m)
+
+  def __post_init__(self):
+    store_python_numbers(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,6 +245,9 @@ class ForestConfig:
   relief: float = 0.14           # small-scale roughness (m, span)
   undulation: float = 0.4        # large-scale ground relief (m, span)
 
+  def __post_init__(self):
+    store_python_numbers(self)
+
 
 @dataclasses.dataclass(frozen=True)
 class CliffConfig:
@@ -243,6 +259,9 @@ class CliffConfig:
   bends: int = 4                 # Fourier modes of the centre curve
   undulation: float = 0.15       # the path rises and falls by this much (m)
 
+  def __post_init__(self):
+    store_python_numbers(self)
+
 
 @dataclasses.dataclass(frozen=True)
 class ContinuousConfig:
@@ -250,6 +269,9 @@ class ContinuousConfig:
 
   amplitude: float = 1.0         # total relief (m)
   sigma: float = 1.2             # smoothing length of the largest octave (m)
+
+  def __post_init__(self):
+    store_python_numbers(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -271,6 +293,7 @@ class SceneConfig:
   continuous: ContinuousConfig = ContinuousConfig()
 
   def __post_init__(self):
+    store_python_numbers(self)
     parts = (("terrain", TerrainConfig), ("maze", MazeConfig), ("mountain", MountainConfig),
              ("office", OfficeConfig), ("people", PeopleConfig), ("forest", ForestConfig),
              ("cliff", CliffConfig), ("continuous", ContinuousConfig))

@@ -127,6 +127,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_loco import heightfield
+from mjx_loco.config_numbers import store_python_numbers
 from mjx_loco.heightfield import GridConfig
 from mjx_loco.robot import NOMINAL_HEIGHT
 
@@ -159,6 +160,9 @@ class Bounds:
 
   lo: float
   hi: float
+
+  def __post_init__(self):
+    store_python_numbers(self)
 
 
 def _param(lo: float, hi: float, harder: int, kind: str, unit: str = "m"):
@@ -333,6 +337,7 @@ class TerrainConfig:
   sequential_steps_per_family: int = 5_000_000
 
   def __post_init__(self):
+    store_python_numbers(self)
     if not isinstance(self.grid, GridConfig):
       raise _err("grid", self.grid, "a heightfield.GridConfig")
     object.__setattr__(self, "weights", self._normalised_weights(self.weights))

@@ -51,6 +51,7 @@ import numpy as np
 
 from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, robot, symmetry, terrain
 from mjx_loco import env as nav_env
+from mjx_loco.config_numbers import store_python_numbers
 
 PRESETS = ("cpu", "gpu")
 VARIANTS = ("full", "reactive", "blind", "sequential", "single_family", "curriculum")
@@ -77,6 +78,7 @@ class TrainConfig:
   eval_physics: Optional[str] = None
 
   def __post_init__(self):
+    store_python_numbers(self)
     if not (isinstance(self.num_timesteps, int) and self.num_timesteps >= self.ppo.steps_per_iteration):
       raise ValueError(f"num_timesteps={self.num_timesteps!r} is invalid: accepted range is "
                        f"[{self.ppo.steps_per_iteration} (one iteration), inf)")
