@@ -168,6 +168,25 @@ def cpu_env_config() -> nav_env.EnvConfig:
                              pool_size=16, pool_refresh=2, reward=reward_config("shaped"))
 
 
+def fit_pool(env_cfg: nav_env.EnvConfig, size: Optional[int]) -> nav_env.EnvConfig:
+  """``env_cfg`` with the preset's task pool of ``size``, grown to the smallest size the env accepts
+  where the families or the curriculum's levels need more (``EnvConfig``'s
+  rule: a multiple of levels x pool_refresh, at least 2 slots per level and,
+  mixed, a chunk per active family on every level). The CPU preset's 16
+  tasks hold one family on one level; ``--variant curriculum`` (10 levels)
+  needs 20, all 12 families 24. A size the env already accepts is kept, so
+  such configs are unchanged. ``size`` None leaves the pool to the env's
+  default, which sizes itself."""
+  if size is None:
+    return dataclasses.replace(env_cfg, pool_size=None)
+  refresh = env_cfg.pool_refresh
+  unit = env_cfg.curriculum.num_levels * refresh
+  chunks = max(-(-size // unit), -(-2 // refresh))
+  if env_cfg.terrain.schedule == "mixed":
+    chunks = max(chunks, len(env_cfg.terrain.active_families))
+  return dataclasses.replace(env_cfg, pool_size=unit * chunks)
+
+
 def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
@@ -232,6 +251,10 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     env_cfg = dataclasses.replace(env_cfg, physics=robot.physics_preset(physics))
   net_cfg = networks.NetworkConfig(
       init_noise_std=CPU_NOISE_STD if preset == "cpu" else GPU_NOISE_STD)
+  # The env's default pool (always valid) while the families and the
+  # curriculum change; the preset's size is fitted to them at the end.
+  preset_pool = env_cfg.pool_size
+  env_cfg = dataclasses.replace(env_cfg, pool_size=None)
   if families:
     unknown = [f for f in families if f not in terrain.FAMILIES]
     if unknown:
@@ -277,6 +300,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   if ppo_cfg.symmetry_cost > 0:  # a task without a mirror is refused here, not at compile
     symmetry.action_mirror(env_cfg.pmtg)
     symmetry.lidar_mirror(env_cfg.lidar)
+  env_cfg = fit_pool(env_cfg, preset_pool)
   return TrainConfig(env=env_cfg, net=net_cfg, ppo=ppo_cfg,
                      num_timesteps=num_timesteps or steps, seed=seed,
                      checkpoint_every=ckpt if checkpoint_every is None else checkpoint_every,

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_loco import robot, rollout, train
+from mjx_loco import robot, rollout, terrain, train
 
 STEPS_PER_IT = 4 * 8
 
@@ -255,6 +255,25 @@ def test_config_rebuilds_from_its_recipe():
       cfg.to_json())
   assert again.ppo.learning_rate == 2e-4 and again.checkpoint_every == 5
   assert again.env.reward == cfg.env.reward == train.reward_config("paper")
+
+
+@pytest.mark.parametrize("variant,families,pool", [
+    ("full", None, 16),                       # the preset's pool, unchanged
+    ("blind", None, 16), ("reactive", None, 16), ("single_family", ("holes",), 16),
+    ("curriculum", None, 20),                 # 10 levels x pool_refresh 2
+    ("curriculum", ("obstacles",), 20),
+    ("full", terrain.FAMILIES, 24),           # a chunk of 2 for each of 12 families
+    ("sequential", terrain.FAMILIES, 16),     # one family at a time: 16 still fits
+    ("curriculum", terrain.FAMILIES, 240),    # 12 families on each of 10 levels
+])
+def test_every_variant_builds_on_the_cpu_preset_with_a_fitted_pool(variant, families, pool):
+  # The CPU preset's 16-task pool held one family on one level, so
+  # --variant curriculum and a 12-family mix were refused by EnvConfig.
+  cfg = train.make_config("cpu", variant, families=families)
+  assert cfg.env.pool_size == pool
+  assert train.fit_pool(cfg.env, 16) == cfg.env     # fitted: nothing left to grow
+  # The GPU preset leaves the pool to the env's default, which sizes itself.
+  assert train.make_config("gpu", variant, families=families).env.pool_size is None
 
 
 def test_steering_gives_the_tg_a_steer_entry_and_rebuilds_from_the_recipe(main_configs):
