@@ -98,7 +98,7 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   in are left out. The median steps/s leaves out each call's compiling
   first iteration, as ``summarize`` does (None in a span that holds
   nothing else). Where the lines have them, the span's mean of
-  ``OPTIMISER_KEYS`` too."""
+  ``OPTIMISER_KEYS`` too, and the episode-weighted task difficulty."""
   if not (isinstance(bin_steps, int) and bin_steps >= 1):
     raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
   firsts = {id(c[0]) for c in split_calls(lines)}
@@ -114,6 +114,8 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
                episodes=sum(l.get("episodes") or 0 for l in part),
                steps_per_s_median=round(statistics.median(rates), 1) if rates else None)
     row.update({k2: _weighted(part, f"episode/{k2}") for k2 in ("tcr", "fall", "success")})
+    if any(l.get("episode/difficulty") is not None for l in part):  # the curriculum's climb
+      row["difficulty"] = _weighted(part, "episode/difficulty")
     for k2 in OPTIMISER_KEYS:  # runs before the gradient metrics existed lack them
       vals = [l[k2] for l in part if l.get(k2) is not None]
       if vals:

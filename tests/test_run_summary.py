@@ -106,6 +106,12 @@ def test_bins_give_the_rates_per_span_of_env_steps():
   gbins = run_summary.by_env_steps(graded, 250)
   assert [b["grad_norm"] for b in gbins] == [3.0, 9.0, 1.0]
   assert [b["grad_clipped"] for b in gbins] == [0.5, 1.0, 0.5] and "grad_norm_value" not in gbins[0]
+  # the episodes' difficulty (a curriculum's level), episode-weighted, where logged
+  assert "difficulty" not in bins[1]
+  leveled = [dict(l, **{"episode/difficulty": d}) for l, d in zip(lines, (None, 0.0, 0.4, 1.0))]
+  dbins = run_summary.by_env_steps(leveled, 250)
+  assert [b["difficulty"] for b in dbins] == [0.0, 0.4, 1.0]
+  assert run_summary.by_env_steps(lines[:1] + leveled[1:2], 1000)[0]["difficulty"] == 0.0
 
 
 def test_bad_input_raises():
