@@ -1,0 +1,152 @@
+"""Does a trained policy use its LiDAR scan? Evaluate it with the scan swapped.
+
+    python experiments/scan_probe.py experiments/results/lidar_blind_obstacles_cpu_2026-12-21/full4x_seed1
+    python experiments/scan_probe.py RUN_DIR --families obstacles,flat --envs-per-family 32 --out p.json
+
+A LiDAR policy can beat its blind twin for reasons that have nothing to do
+with perception (a better gait found by chance, another network's
+optimisation path: ``lidar_blind_obstacles_cpu_2026-12-21``). This probe
+asks the policy itself. It runs the deterministic ``rollout.evaluate`` of
+one policy on the same tasks (key ``seed + 1``, as ``bearing_eval.py`` and
+the training CLI) three times, changing only the ``'lidar'`` observation the
+policy is given (the env, its physics and its rewards are untouched):
+
+* ``own``: the scan of the robot's own terrain (the ordinary evaluation);
+* ``swapped``: the scan of ANOTHER episode of the same family, read at the
+  same step (the batch rolled by one within each family's block): a real
+  scan of the same kind of terrain, but not of this robot's surroundings;
+* ``miss``: every ray a miss (1.0 everywhere, the normalised maximum range).
+
+A policy that steers by what it sees loses tcr under ``swapped`` on
+families with obstacles, and little on flat ground (where every scan looks
+alike). A policy whose tcr does not move under ``swapped`` does not use the
+scan for that family, whatever it scores. ``miss`` shows how far the policy
+relies on the scan being in-distribution at all. A blind policy's three
+rows are equal by construction (its network never reads the scan): the
+test suite checks that, and the probe reports it as a control.
+
+Writes the per-family tables of the three modes and the per-family
+difference from ``own`` (tcr, success, fall).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import Optional, Sequence
+
+if __package__ in (None, ""):
+  sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+MODES = ("own", "swapped", "miss")
+DELTA_KEYS = ("tcr_mean", "success_mean", "fall_rate")
+
+_WRAPPED: dict = {}
+
+
+def scan_swapped_policy(policy, mode: str, group: int):
+  """``policy`` with its ``'lidar'`` observation replaced per ``mode``
+  (module doc). ``group``: episodes per family block in the evaluation batch
+  (``rollout.evaluation_tasks`` puts each family's episodes together), so
+  ``swapped`` stays within a family. Cached per (policy, mode, group), so
+  ``rollout.evaluate`` compiles each once."""
+  import jax.numpy as jnp
+  from mjx_loco import rollout
+  if mode not in MODES:
+    raise ValueError(f"mode={mode!r} is invalid: accepted values are {MODES}")
+  if not isinstance(group, int) or group < 1:
+    raise ValueError(f"group={group!r} is invalid: accepted range is integers in [1, inf)")
+  if mode == "own":
+    return policy
+  cache_key = (policy, mode, group)
+  if cache_key in _WRAPPED:
+    return _WRAPPED[cache_key]
+
+  def replace(scan):
+    if mode == "miss":
+      return jnp.ones_like(scan)
+    n = scan.shape[0]
+    if n % group:
+      raise ValueError(f"a batch of {n} episodes is invalid for group={group}: accepted are "
+                       "whole family blocks")
+    blocks = scan.reshape((n // group, group) + scan.shape[1:])
+    return jnp.roll(blocks, 1, axis=1).reshape(scan.shape)
+
+  def wrapped(params, obs, key, deterministic: bool = False):
+    obs = dict(obs, lidar=replace(obs["lidar"]))
+    return rollout.act(policy, params, obs, key, deterministic)
+
+  _WRAPPED[cache_key] = wrapped
+  return wrapped
+
+
+def probe(run_dir: str, families: Sequence[str], envs_per_family: int,
+          modes: Sequence[str] = MODES, max_steps: Optional[int] = None) -> dict:
+  """{mode: {"table": per-family table, "wall_s"}, "delta": {mode: {family:
+  {key: mode - own}}}} for the run's policy on the same tasks."""
+  import jax
+  from mjx_loco import rollout, train
+  run, params = train.load_policy(run_dir)
+  key = jax.random.PRNGKey(run.cfg.seed + 1)
+  out = {}
+  for mode in modes:
+    policy = scan_swapped_policy(run.policy, mode, envs_per_family)
+    t0 = time.perf_counter()
+    res = rollout.evaluate(run.env, policy, params, key, envs_per_family=envs_per_family,
+                           families=families, deterministic=True, max_steps=max_steps,
+                           verbose=False)
+    out[mode] = {"table": res.table, "wall_s": round(time.perf_counter() - t0, 1)}
+  if "own" in out:
+    out["delta"] = {m: {fam: {k: round(out[m]["table"][fam][k] - row[k], 4) for k in DELTA_KEYS}
+                        for fam, row in out["own"]["table"].items()}
+                    for m in modes if m != "own"}
+  return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> dict:
+  from mjx_loco import jax_cache, terrain
+  p = argparse.ArgumentParser(prog="python experiments/scan_probe.py", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("run_dir", help="a trained run (mjx_loco.train --out DIR, or its exported policy)")
+  p.add_argument("--families", default="obstacles,flat",
+                 help=f"comma-separated families to evaluate (of {', '.join(terrain.FAMILIES)})")
+  p.add_argument("--envs-per-family", type=int, default=32,
+                 help="episodes per family (>= 2: 'swapped' needs another episode to take from)")
+  p.add_argument("--modes", default=",".join(MODES),
+                 help=f"comma-separated scan modes (of {', '.join(MODES)}; 'own' gives the deltas)")
+  p.add_argument("--max-steps", type=int, default=None,
+                 help="cap on the episode length (default: every episode ends by itself)")
+  p.add_argument("--out", default=None, help="write the JSON here")
+  args = p.parse_args(argv)
+  families = [f.strip() for f in args.families.split(",") if f.strip()]
+  bad = [f for f in families if f not in terrain.FAMILIES]
+  if not families or bad:
+    raise ValueError(f"families={args.families!r} is invalid: accepted values are "
+                     f"comma-separated names of {terrain.FAMILIES}")
+  modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+  if not modes or any(m not in MODES for m in modes) or len(set(modes)) != len(modes):
+    raise ValueError(f"modes={args.modes!r} is invalid: accepted values are distinct "
+                     f"comma-separated names of {MODES}")
+  if args.envs_per_family < 2:
+    raise ValueError(f"envs_per_family={args.envs_per_family!r} is invalid: accepted range "
+                     "is [2, inf) (a swapped scan comes from another episode)")
+  if not os.path.isdir(args.run_dir):
+    raise ValueError(f"run_dir={args.run_dir!r} is invalid: accepted is an existing run "
+                     "directory")
+  jax_cache.enable_from_env()
+  from experiments import tables
+  rows = probe(args.run_dir, families, args.envs_per_family, modes, args.max_steps)
+  for mode in modes:
+    print(f"{mode} ({rows[mode]['wall_s']:.1f} s): " + ", ".join(
+        f"{fam} tcr {r['tcr_mean']:.3f} success {r['success_mean']:.2f} fall {r['fall_rate']:.2f}"
+        f" (n {r['n']})" for fam, r in rows[mode]["table"].items()), flush=True)
+  report = {"run_dir": args.run_dir, "families": families, "envs_per_family": args.envs_per_family,
+            "rows": rows, "stamp": tables.script_stamp(argv)}
+  tables.write_report(args.out, report)
+  return report
+
+
+if __name__ == "__main__":
+  main()

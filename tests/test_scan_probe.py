@@ -1,0 +1,125 @@
+"""experiments/scan_probe.py: the scan swaps change only the scan, stay within
+a family's block, leave a blind policy's actions alone and move a LiDAR
+policy's; the probe hands each mode's policy to the evaluation and reports
+its difference from 'own'; bad flags fail before anything loads."""
+
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import networks as ppo_networks
+
+from experiments import scan_probe
+from mjx_loco import networks, rollout, train
+
+OBS = {"lidar": (16 * 8,), "proprio": (35,), "target": (2,)}
+ACTION = 16
+
+
+def _obs(key, batch):
+  ks = jax.random.split(key, 3)
+  return {k: jax.random.uniform(kk, (batch,) + s) for kk, (k, s) in zip(ks, OBS.items())}
+
+
+def echo_policy(params, obs, key, deterministic=False):
+  """Returns the scan it is given (and the proprioception, to show it is untouched)."""
+  del params, key, deterministic
+  return jnp.concatenate([obs["lidar"], obs["proprio"]], axis=-1)
+
+
+def test_swapped_takes_another_episodes_scan_within_each_family_block():
+  obs = _obs(jax.random.PRNGKey(0), 6)    # two families of three episodes
+  out = np.asarray(scan_probe.scan_swapped_policy(echo_policy, "swapped", 3)(None, obs, None))
+  scan, proprio = np.asarray(obs["lidar"]), np.asarray(obs["proprio"])
+  np.testing.assert_array_equal(out[:, 128:], proprio)
+  for i, src in enumerate([2, 0, 1, 5, 3, 4]):   # a roll by one inside [0, 3) and [3, 6)
+    np.testing.assert_array_equal(out[i, :128], scan[src])
+
+
+def test_miss_is_every_ray_at_range_and_own_is_the_policy_itself():
+  obs = _obs(jax.random.PRNGKey(1), 4)
+  out = np.asarray(scan_probe.scan_swapped_policy(echo_policy, "miss", 2)(None, obs, None))
+  np.testing.assert_array_equal(out[:, :128], 1.0)
+  np.testing.assert_array_equal(out[:, 128:], np.asarray(obs["proprio"]))
+  assert scan_probe.scan_swapped_policy(echo_policy, "own", 2) is echo_policy
+  # one wrapper per (policy, mode, group): the evaluation compiles it once
+  assert (scan_probe.scan_swapped_policy(echo_policy, "miss", 2)
+          is scan_probe.scan_swapped_policy(echo_policy, "miss", 2))
+
+
+@pytest.mark.parametrize("mode, group, text", [("blank", 2, "mode='blank'"),
+                                               ("swapped", 0, "group=0")])
+def test_bad_mode_or_group_raises(mode, group, text):
+  with pytest.raises(ValueError, match="invalid") as e:
+    scan_probe.scan_swapped_policy(echo_policy, mode, group)
+  assert text in str(e.value)
+
+
+def test_a_batch_of_partial_blocks_raises():
+  wrapped = scan_probe.scan_swapped_policy(echo_policy, "swapped", 4)
+  with pytest.raises(ValueError, match="group=4"):
+    wrapped(None, _obs(jax.random.PRNGKey(2), 6), None)
+
+
+@pytest.mark.parametrize("use_lidar", [False, True])
+def test_blind_actions_ignore_the_swaps_and_lidar_actions_do_not(use_lidar):
+  cfg = networks.NetworkConfig(use_lidar=use_lidar)
+  nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
+  params = (networks.init_normalizer(OBS), nets.policy_network.init(jax.random.PRNGKey(3)))
+  policy = rollout.brax_policy(ppo_networks.make_inference_fn(nets))
+  obs, key = _obs(jax.random.PRNGKey(4), 4), jax.random.PRNGKey(5)
+  own = np.asarray(policy(params, obs, key, deterministic=True))
+  for mode in ("swapped", "miss"):
+    got = np.asarray(scan_probe.scan_swapped_policy(policy, mode, 2)(params, obs, key, True))
+    if use_lidar:
+      assert not np.allclose(got, own), mode
+    else:
+      np.testing.assert_array_equal(got, own)
+
+
+def test_probe_evaluates_each_mode_on_the_same_tasks_and_reports_deltas(monkeypatch):
+  # the evaluation is replaced by one that runs the policy it is handed on
+  # a fixed batch and scores tcr as the mean scan it acted on: so the
+  # numbers come from the wrapped policies themselves
+  run = types.SimpleNamespace(policy=echo_policy, env="env", cfg=types.SimpleNamespace(seed=7))
+  monkeypatch.setattr(train, "load_policy", lambda run_dir: (run, "params"))
+  obs = _obs(jax.random.PRNGKey(6), 4)
+  obs["lidar"] = obs["lidar"].at[:2].set(0.2).at[2:].set(jnp.array([0.1, 0.5])[:, None])
+  keys = []
+
+  def fake_evaluate(env, policy, params, key, envs_per_family, families, deterministic,
+                    max_steps, verbose):
+    assert env == "env" and params == "params" and deterministic and envs_per_family == 2
+    keys.append(np.asarray(key))
+    seen = np.asarray(policy(params, obs, key))[:, :128].mean(axis=1)
+    table = {fam: dict(n=2, tcr_mean=float(seen[2 * i:2 * i + 2].mean()), success_mean=0.5,
+                       fall_rate=float(seen[2 * i])) for i, fam in enumerate(families)}
+    return types.SimpleNamespace(table=table)
+
+  monkeypatch.setattr(rollout, "evaluate", fake_evaluate)
+  rows = scan_probe.probe("run", ["flat", "obstacles"], 2)
+  assert set(rows) == {"own", "swapped", "miss", "delta"}
+  np.testing.assert_array_equal(keys[0], np.asarray(jax.random.PRNGKey(8)))
+  assert all((k == keys[0]).all() for k in keys)     # the same tasks for every mode
+  assert rows["own"]["table"]["obstacles"]["tcr_mean"] == pytest.approx(0.3)
+  # swapped within obstacles' block: the mean is the same, the first episode's scan is 0.5
+  assert rows["delta"]["swapped"]["obstacles"]["fall_rate"] == pytest.approx(0.4)
+  assert rows["delta"]["swapped"]["flat"]["tcr_mean"] == pytest.approx(0.0)
+  assert rows["delta"]["miss"]["flat"]["tcr_mean"] == pytest.approx(0.8)
+  assert rows["delta"]["miss"]["obstacles"]["success_mean"] == 0.0
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["/nonexistent/run"], "run_dir='/nonexistent/run'"),
+    ([".", "--families", "lava"], "families='lava'"),
+    ([".", "--envs-per-family", "1"], "envs_per_family=1"),
+    ([".", "--modes", "own,blank"], "modes='own,blank'"),
+    ([".", "--modes", "own,own"], "modes='own,own'"),
+])
+def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
+  with pytest.raises(ValueError, match="invalid") as e:
+    scan_probe.main(argv)
+  assert text in str(e.value)
