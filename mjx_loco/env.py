@@ -431,15 +431,13 @@ class EnvConfig:
     _check_int("pool_refresh_interval", self.pool_refresh_interval, 1)
     if self.pool_size is not None:
       _check_int("pool_size", self.pool_size, 2)
-    per_level = self.pool_slots // self.curriculum.num_levels
-    unit = self.curriculum.num_levels * self.pool_refresh
-    if self.pool_slots % unit or per_level < 2:
+    unit, for_slots, for_families = self._pool_rule()
+    if self.pool_slots % unit or self.pool_slots // unit < for_slots:
       raise _err("pool_size", self.pool_size,
                  f"multiples of curriculum.num_levels * pool_refresh = {unit} with at least "
                  "2 slots per level")
-    chunks_per_level = per_level // self.pool_refresh
-    n_active = len(self.terrain.active_families)
-    if self.terrain.schedule == "mixed" and chunks_per_level < n_active:
+    if self.pool_slots // unit < for_families:
+      n_active = len(self.terrain.active_families)
       raise _err("pool_size", self.pool_size,
                  f"at least {n_active * unit} (pool_refresh x levels x {n_active} active "
                  "families), so every family with a weight has a chunk on every level")
@@ -448,6 +446,31 @@ class EnvConfig:
   @property
   def grid(self) -> GridConfig:
     return self.terrain.grid
+
+  def _pool_rule(self) -> tuple[int, int, int]:
+    """The pool-size rule, as (unit, fewest units for 2 slots per level, fewest
+    units for a chunk of every active family on every level, 0 unless mixed).
+    A pool is valid iff it holds a whole number of units, at least both
+    fewest. One unit is a chunk (``pool_refresh`` slots) on every curriculum
+    level: the refresh replaces one chunk, and a level's slots are whole
+    chunks."""
+    refresh, levels = self.pool_refresh, self.curriculum.num_levels
+    for_families = (len(self.terrain.active_families) if self.terrain.schedule == "mixed"
+                    else 0)
+    return levels * refresh, -(-2 // refresh), for_families
+
+  def with_pool_at_least(self, size: Optional[int]) -> "EnvConfig":
+    """This config with the smallest valid pool of at least ``size`` tasks
+    (``_pool_rule``); a size that is already valid is kept, so such configs
+    are unchanged. ``size`` None: the default pool (``pool_slots``), which
+    sizes itself. Used where a preset names a pool size but its families or
+    curriculum levels may need more (``train.make_config``)."""
+    if size is None:
+      return dataclasses.replace(self, pool_size=None)
+    _check_int("size", size, 1)
+    unit, for_slots, for_families = self._pool_rule()
+    return dataclasses.replace(self, pool_size=unit * max(-(-size // unit), for_slots,
+                                                          for_families))
 
   @property
   def pool_slots(self) -> int:

@@ -168,25 +168,6 @@ def cpu_env_config() -> nav_env.EnvConfig:
                              pool_size=16, pool_refresh=2, reward=reward_config("shaped"))
 
 
-def fit_pool(env_cfg: nav_env.EnvConfig, size: Optional[int]) -> nav_env.EnvConfig:
-  """``env_cfg`` with the preset's task pool of ``size``, grown to the smallest size the env accepts
-  where the families or the curriculum's levels need more (``EnvConfig``'s
-  rule: a multiple of levels x pool_refresh, at least 2 slots per level and,
-  mixed, a chunk per active family on every level). The CPU preset's 16
-  tasks hold one family on one level; ``--variant curriculum`` (10 levels)
-  needs 20, all 12 families 24. A size the env already accepts is kept, so
-  such configs are unchanged. ``size`` None leaves the pool to the env's
-  default, which sizes itself."""
-  if size is None:
-    return dataclasses.replace(env_cfg, pool_size=None)
-  refresh = env_cfg.pool_refresh
-  unit = env_cfg.curriculum.num_levels * refresh
-  chunks = max(-(-size // unit), -(-2 // refresh))
-  if env_cfg.terrain.schedule == "mixed":
-    chunks = max(chunks, len(env_cfg.terrain.active_families))
-  return dataclasses.replace(env_cfg, pool_size=unit * chunks)
-
-
 def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[int] = None,
                 num_timesteps: Optional[int] = None, seed: int = 0,
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
@@ -300,7 +281,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   if ppo_cfg.symmetry_cost > 0:  # a task without a mirror is refused here, not at compile
     symmetry.action_mirror(env_cfg.pmtg)
     symmetry.lidar_mirror(env_cfg.lidar)
-  env_cfg = fit_pool(env_cfg, preset_pool)
+  env_cfg = env_cfg.with_pool_at_least(preset_pool)
   return TrainConfig(env=env_cfg, net=net_cfg, ppo=ppo_cfg,
                      num_timesteps=num_timesteps or steps, seed=seed,
                      checkpoint_every=ckpt if checkpoint_every is None else checkpoint_every,

@@ -99,6 +99,40 @@ def assert_envs_identical(a, b, envs):
 # Configuration and the Brax API
 
 
+def _valid_pool(cfg, size) -> bool:
+  try:
+    dataclasses.replace(cfg, pool_size=size)
+    return True
+  except ValueError as e:
+    assert f"pool_size={size}" in str(e)
+    return False
+
+
+@pytest.mark.parametrize("levels, refresh, families, schedule", [
+    (1, 2, ("flat",), "mixed"), (1, 1, ("flat",), "mixed"), (1, 3, ("flat", "holes"), "mixed"),
+    (10, 2, ("flat",), "mixed"), (3, 1, terrain.FAMILIES, "mixed"),
+    (10, 2, terrain.FAMILIES, "mixed"), (4, 3, terrain.FAMILIES, "sequential"),
+])
+def test_the_fitted_pool_is_the_smallest_valid_one_of_at_least_the_size(levels, refresh,
+                                                                         families, schedule):
+  # with_pool_at_least inverts EnvConfig's own pool check, checked against it
+  # over every size: the fitted pool is accepted, every size between the
+  # asked one and it is refused, and an accepted size is kept.
+  base = E.env_preset("tiny")
+  cfg = dataclasses.replace(
+      base, pool_refresh=refresh, pool_size=None,
+      curriculum=E.CurriculumConfig(enabled=levels > 1, levels=max(levels, 2)),
+      terrain=dataclasses.replace(base.terrain, weights={f: 1.0 for f in families},
+                                  schedule=schedule))
+  for size in range(1, 3 * levels * refresh * len(families) + 2):
+    fitted = cfg.with_pool_at_least(size).pool_size
+    assert fitted >= size and _valid_pool(cfg, fitted), (size, fitted)
+    assert not any(_valid_pool(cfg, s) for s in range(size, fitted)), (size, fitted)
+  assert cfg.with_pool_at_least(None) == cfg
+  with pytest.raises(ValueError, match="size=0"):
+    cfg.with_pool_at_least(0)
+
+
 def test_config_errors_name_the_field():
   with pytest.raises(ValueError, match="pool_size=7"):
     E.EnvConfig(pool_size=7)

@@ -271,7 +271,7 @@ def test_every_variant_builds_on_the_cpu_preset_with_a_fitted_pool(variant, fami
   # --variant curriculum and a 12-family mix were refused by EnvConfig.
   cfg = train.make_config("cpu", variant, families=families)
   assert cfg.env.pool_size == pool
-  assert train.fit_pool(cfg.env, 16) == cfg.env     # fitted: nothing left to grow
+  assert cfg.env.with_pool_at_least(16) == cfg.env   # fitted: nothing left to grow
   # The GPU preset leaves the pool to the env's default, which sizes itself.
   assert train.make_config("gpu", variant, families=families).env.pool_size is None
 
