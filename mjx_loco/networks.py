@@ -61,9 +61,20 @@ class NetworkConfig:
   # random state-dependent residuals of up to +-0.7 that topple the robot
   # (Andrychowicz et al. 2021, "What matters in on-policy RL": 0.01).
   policy_head_init_scale: float = 0.01
+  # ReLU on the encoders' last layer too (the paper: "ReLU for all layers").
+  # Its 4 features can then all sit at 0 for every real scan: in the CPU
+  # preset's obstacle runs one LiDAR encoder was dead (every feature 0 on
+  # every step) and the others nearly constant (std 0.02-0.035 against the
+  # proprioception's 0.1-0.5; experiments/scan_probe.py). False: a linear
+  # last layer, whose features cannot die.
+  encoder_activate_final: bool = True
 
   def __post_init__(self):
     store_python_numbers(self)
+    for name in ("use_lidar", "critic_privileged", "encoder_activate_final"):
+      if not isinstance(getattr(self, name), bool):
+        raise ValueError(f"{name}={getattr(self, name)!r} is invalid: accepted values are "
+                         "True or False")
     _sizes("encoder_sizes", self.encoder_sizes)
     _sizes("policy_sizes", self.policy_sizes)
     _sizes("value_sizes", self.value_sizes)
@@ -87,12 +98,14 @@ class VisualLocomotionNet(linen.Module):
   head_sizes: Sequence[int]
   use_lidar: bool
   use_privileged: bool = False
+  encoder_activate_final: bool = True
 
   @linen.compact
   def __call__(self, obs, return_features: bool = False):
     """Head output; with ``return_features``, (lidar features or None, proprio features)."""
     enc = lambda name: brax_networks.MLP(layer_sizes=list(self.encoder_sizes),
-                                         activation=linen.relu, activate_final=True, name=name)
+                                         activation=linen.relu,
+                                         activate_final=self.encoder_activate_final, name=name)
     parts = []
     lidar_feat = None
     if self.use_lidar:
@@ -148,10 +161,12 @@ def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
       raise ValueError(f"observation_size lacks {key!r}: it has {sorted(observation_size)}")
   dist = distribution.NormalTanhDistribution(event_size=action_size)
   policy = VisualLocomotionNet(output_size=dist.param_size, encoder_sizes=config.encoder_sizes,
-                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar)
+                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar,
+                               encoder_activate_final=config.encoder_activate_final)
   value = VisualLocomotionNet(output_size=1, encoder_sizes=config.encoder_sizes,
                               head_sizes=config.value_sizes, use_lidar=config.use_lidar,
-                              use_privileged=config.critic_privileged)
+                              use_privileged=config.critic_privileged,
+                              encoder_activate_final=config.encoder_activate_final)
   # Initial exploration noise: NormalTanhDistribution's scale is
   # softplus(raw) + 0.001; shift the raw scale so softplus gives init_noise_std.
   shift = float(jnp.log(jnp.expm1(jnp.asarray(config.init_noise_std))))
@@ -178,5 +193,6 @@ def init_normalizer(observation_size: Mapping[str, tuple]):
 def branch_features(config: NetworkConfig, observation_size, params, obs):
   """Encoder outputs of the policy network (for tests and inspection)."""
   module = VisualLocomotionNet(output_size=1, encoder_sizes=config.encoder_sizes,
-                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar)
+                               head_sizes=config.policy_sizes, use_lidar=config.use_lidar,
+                               encoder_activate_final=config.encoder_activate_final)
   return module.apply(params, obs, return_features=True)

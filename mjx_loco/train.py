@@ -114,7 +114,8 @@ class TrainConfig:
 
 _LATER_FIELDS = ("eval_physics",)
 # Nested fields added later, left out at their default value (as above).
-_LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0))
+_LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0),
+                          (("net", "encoder_activate_final"), True))
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -173,7 +174,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 families: Optional[tuple] = None, checkpoint_every: Optional[int] = None,
                 reward: Optional[str] = None, physics: Optional[str] = None,
                 steering: Optional[float] = None, max_bearing_deg: Optional[float] = None,
-                random_initial_phase: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
+                random_initial_phase: Optional[bool] = None,
+                linear_features: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -187,7 +189,10 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   largest bearing of a target from the start heading, degrees in [0, 180].
   ``random_initial_phase``: None or False (every episode's TG starts at
   phase 0) or True (a phase drawn from the reset key,
-  ``env.EnvConfig.random_initial_phase``)."""
+  ``env.EnvConfig.random_initial_phase``).
+  ``linear_features``: None or False (ReLU on every encoder layer, as the
+  paper) or True (the encoders' last layer linear:
+  ``networks.NetworkConfig.encoder_activate_final`` False)."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -204,6 +209,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["max_bearing_deg"] = max_bearing_deg
   if random_initial_phase is not None:
     recipe["random_initial_phase"] = random_initial_phase
+  if linear_features is not None:
+    recipe["linear_features"] = linear_features
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -247,6 +254,11 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                                   pmtg=dataclasses.replace(env_cfg.pmtg, action_mode="reactive"))
   elif variant == "blind":
     net_cfg = dataclasses.replace(net_cfg, use_lidar=False)
+  if linear_features is not None:
+    if not isinstance(linear_features, bool):
+      raise ValueError(f"linear_features={linear_features!r} is invalid: accepted values are "
+                       "True, False or None")
+    net_cfg = dataclasses.replace(net_cfg, encoder_activate_final=not linear_features)
   elif variant == "sequential":
     env_cfg = dataclasses.replace(
         env_cfg, terrain=dataclasses.replace(env_cfg.terrain, schedule="sequential"))
@@ -717,6 +729,12 @@ def main(argv=None):
                       "the paper's PMTG; PMTG variants only. On the CPU preset, with "
                       "--steering 0.5 --symmetry-cost 1, it closed the left-right gap of the "
                       "phase-0 start (experiments/results/steer_symmetry_cpu_60deg_2026-12-21)")
+  p.add_argument("--linear-features", action="store_true", default=None,
+                 help="the encoders' last layer (their 4 features) without ReLU, so no "
+                      "feature can sit at 0 for every input; default: ReLU on every layer, "
+                      "as the paper. With it, a dead LiDAR encoder (every feature 0 on "
+                      "every scan: one of the CPU preset's obstacle runs, "
+                      "experiments/scan_probe.py) cannot happen")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -790,7 +808,8 @@ def main(argv=None):
   families = tuple(args.families.split(",")) if args.families else None
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
-                    args.max_bearing, args.random_initial_phase, **overrides)
+                    args.max_bearing, args.random_initial_phase, args.linear_features,
+                    **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -108,3 +108,32 @@ def test_initial_policy_is_near_zero_with_uniform_std():
   assert float(jnp.max(jnp.abs(out1[:, :ACTION]))) > 10 * float(jnp.max(jnp.abs(loc)))
   with pytest.raises(ValueError, match="policy_head_init_scale"):
     networks.NetworkConfig(policy_head_init_scale=0.0)
+
+
+@pytest.mark.parametrize("activate_final", [True, False])
+def test_linear_features_can_go_negative_and_relu_features_cannot(activate_final):
+  # The paper's encoders end in ReLU: features >= 0, and a unit whose
+  # pre-activation is negative for every input is dead. encoder_activate_final
+  # False makes the last layer linear (both encoders, policy and value).
+  cfg = networks.NetworkConfig(encoder_activate_final=activate_final)
+  nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
+  params = nets.policy_network.init(jax.random.PRNGKey(6))
+  obs = _obs(jax.random.PRNGKey(7), batch=256)
+  lidar, proprio = networks.branch_features(cfg, OBS, params, obs)
+  for feats in (np.asarray(lidar), np.asarray(proprio)):
+    assert feats.shape == (256, 4)
+    assert (feats.min() >= 0) == activate_final
+  if not activate_final:      # the same weights: the ReLU features are the linear ones, clipped
+    relu_cfg = networks.NetworkConfig()
+    relu_lidar, _ = networks.branch_features(relu_cfg, OBS, params, obs)
+    np.testing.assert_allclose(np.asarray(relu_lidar), np.maximum(np.asarray(lidar), 0),
+                               rtol=1e-6, atol=1e-6)
+  value_params = nets.value_network.init(jax.random.PRNGKey(8))
+  assert _kernels(value_params, "lidar_encoder") == [(128, 32), (32, 16), (16, 4)]
+  norm = networks.init_normalizer(OBS)
+  assert np.isfinite(np.asarray(nets.value_network.apply(norm, value_params, obs))).all()
+
+
+def test_network_flags_must_be_bools():
+  with pytest.raises(ValueError, match="encoder_activate_final=1 is invalid"):
+    networks.NetworkConfig(encoder_activate_final=1)

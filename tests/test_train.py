@@ -319,6 +319,28 @@ def test_random_initial_phase_reaches_the_env_and_the_recipe(main_configs):
   assert "random_initial_phase" not in dict(seen[1].recipe)
 
 
+def test_linear_features_reach_both_networks_and_the_recipe(main_configs):
+  from mjx_loco import checkpoint
+  base = train.make_config("cpu")
+  assert base.net.encoder_activate_final                # the paper's ReLU on every layer
+  # runs written before the option existed keep their recipe and fingerprint
+  assert "linear_features" not in dict(base.recipe)
+  assert "encoder_activate_final" not in base.to_json()["net"]
+  for variant in ("full", "blind"):
+    cfg = train.make_config("cpu", variant, linear_features=True)
+    assert not cfg.net.encoder_activate_final and ("linear_features", True) in cfg.recipe
+    recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+    again = train.make_config(**{k: v for k, v in recipe})
+    assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+        cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
+  with pytest.raises(ValueError, match="linear_features='yes' is invalid"):
+    train.make_config("cpu", linear_features="yes")
+  seen = main_configs
+  train.main(["--steps", "122880", "--linear-features"])
+  train.main(["--steps", "122880"])
+  assert not seen[0].net.encoder_activate_final and seen[1].net.encoder_activate_final
+
+
 @pytest.mark.parametrize("flag, field, value, default, bad", [
     ("--reward-scaling", "reward_scaling", 0.01, 1.0, ("0",)),
     ("--max-grad-norm", "max_grad_norm", 100.0, 1.0, ("0", "-1", "inf", "nan")),
