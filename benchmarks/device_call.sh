@@ -12,6 +12,9 @@
 #   bash benchmarks/device_call.sh lidar    # issue 5: single-family batches' cast times
 #   bash benchmarks/device_call.sh ppo      # issue 7: Playground's PPO, timed per progress call
 #   bash benchmarks/device_call.sh ours     # issue 7: our training env steps/s at the GPU preset
+#   bash benchmarks/device_call.sh probe    # issue 7: does the policy use its scan?
+#                                   # (experiments/scan_probe.py on PROBE_RUN, default
+#                                   # the committed gpu_fast_2026-12-20_0a2ce1f)
 #   DRY_RUN=1 bash benchmarks/device_call.sh bench   # print the commands, run nothing
 #   VARIANT=blind bash benchmarks/device_call.sh train  # the training phases for an ablation
 #                                   # (train.VARIANTS), in runs/g10_<variant>
@@ -46,8 +49,8 @@
 set -u
 phase="${1:-}"
 case "$phase" in
-  bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours) ;;
-  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours" >&2
+  bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours|probe) ;;
+  *) echo "usage: bash benchmarks/device_call.sh bench|sweep|train|resume|eval|resume_eval|lidar|ppo|ours|probe" >&2
      exit 2 ;;
 esac
 if [ -z "${OUT:-}" ]; then
@@ -212,6 +215,18 @@ elif [ "$phase" = eval ]; then
   # (small: carry it back from the g10_small.tgz of a train call).
   run timeout 570 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
+elif [ "$phase" = probe ]; then
+  # Issue 7: does a trained policy use its scan? The same 240 tasks (48 of
+  # each family with something to see, and flat) evaluated three times at
+  # the paper's 1 kHz: with its own scan, another episode's of the same
+  # family, and every ray a miss (experiments/scan_probe.py). Each mode
+  # compiles its own evaluation; the JSON is rewritten after each, so a
+  # piece cut off keeps the modes it finished. PROBE_RUN: a run directory
+  # with policy/ (default: the committed GPU run).
+  run timeout 560 python experiments/scan_probe.py \
+    "${PROBE_RUN:-experiments/results/gpu_fast_2026-12-20_0a2ce1f}" --physics paper \
+    --families holes,gaps,stairs,obstacles,flat --envs-per-family 48 \
+    --out "$OUT/scan_probe.json" > "$OUT/scan_probe.log" 2>&1
 elif [ "$phase" = ppo ]; then
   # Issue 7: Playground's own Go1 rough-terrain PPO recipe (8192 envs),
   # alone in its call. On 2026-12-20 (H200, cold) its first evaluation came

@@ -35,7 +35,7 @@ import argparse
 import os
 import sys
 import time
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 if __package__ in (None, ""):
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -83,30 +83,44 @@ def scan_swapped_policy(policy, mode: str, group: int):
 
 
 def probe(run_dir: str, families: Sequence[str], envs_per_family: int,
-          modes: Sequence[str] = MODES, max_steps: Optional[int] = None) -> dict:
+          modes: Sequence[str] = MODES, max_steps: Optional[int] = None,
+          physics: Optional[str] = None, on_mode: Optional[Callable[[dict], None]] = None) -> dict:
   """{mode: {"table": per-family table, "wall_s"}, "delta": {mode: {family:
-  {key: mode - own}}}} for the run's policy on the same tasks."""
+  {key: mode - own}}}} for the run's policy on the same tasks. ``physics``:
+  the evaluation physics (default: the run's own). ``on_mode(rows so far)``
+  after each mode (the CLI writes its report there: a run cut off keeps
+  the modes it finished)."""
+  import dataclasses
+
   import jax
-  from mjx_loco import rollout, train
+  from mjx_loco import env as nav_env
+  from mjx_loco import robot, rollout, train
   run, params = train.load_policy(run_dir)
+  env = run.env
+  if physics is not None and robot.physics_preset(physics) != run.cfg.env.physics:
+    env = nav_env.NavEnv(dataclasses.replace(run.cfg.env, physics=robot.physics_preset(physics)))
   key = jax.random.PRNGKey(run.cfg.seed + 1)
   out = {}
   for mode in modes:
     policy = scan_swapped_policy(run.policy, mode, envs_per_family)
     t0 = time.perf_counter()
-    res = rollout.evaluate(run.env, policy, params, key, envs_per_family=envs_per_family,
+    res = rollout.evaluate(env, policy, params, key, envs_per_family=envs_per_family,
                            families=families, deterministic=True, max_steps=max_steps,
                            verbose=False)
     out[mode] = {"table": res.table, "wall_s": round(time.perf_counter() - t0, 1)}
-  if "own" in out:
-    out["delta"] = {m: {fam: {k: round(out[m]["table"][fam][k] - row[k], 4) for k in DELTA_KEYS}
-                        for fam, row in out["own"]["table"].items()}
-                    for m in modes if m != "own"}
+    others = [m for m in out if m not in ("own", "delta")]
+    if "own" in out and others:
+      out["delta"] = {m: {fam: {k: round(out[m]["table"][fam][k] - row[k], 4)
+                                for k in DELTA_KEYS}
+                          for fam, row in out["own"]["table"].items()}
+                      for m in others}
+    if on_mode is not None:
+      on_mode(out)
   return out
 
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:
-  from mjx_loco import jax_cache, terrain
+  from mjx_loco import jax_cache, robot, terrain
   p = argparse.ArgumentParser(prog="python experiments/scan_probe.py", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("run_dir", help="a trained run (mjx_loco.train --out DIR, or its exported policy)")
@@ -116,6 +130,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                  help="episodes per family (>= 2: 'swapped' needs another episode to take from)")
   p.add_argument("--modes", default=",".join(MODES),
                  help=f"comma-separated scan modes (of {', '.join(MODES)}; 'own' gives the deltas)")
+  p.add_argument("--physics", default=None, choices=robot.PRESETS,
+                 help="evaluation physics (default: the run's own)")
   p.add_argument("--max-steps", type=int, default=None,
                  help="cap on the episode length (default: every episode ends by itself)")
   p.add_argument("--out", default=None, help="write the JSON here")
@@ -137,13 +153,24 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                      "directory")
   jax_cache.enable_from_env()
   from experiments import tables
-  rows = probe(args.run_dir, families, args.envs_per_family, modes, args.max_steps)
-  for mode in modes:
+  stamp = tables.script_stamp(argv)
+
+  def report_of(rows):
+    return {"run_dir": args.run_dir, "families": families,
+            "envs_per_family": args.envs_per_family, "physics": args.physics, "rows": rows,
+            "stamp": stamp}
+
+  def after_mode(rows):
+    mode = [m for m in rows if m != "delta"][-1]
     print(f"{mode} ({rows[mode]['wall_s']:.1f} s): " + ", ".join(
         f"{fam} tcr {r['tcr_mean']:.3f} success {r['success_mean']:.2f} fall {r['fall_rate']:.2f}"
         f" (n {r['n']})" for fam, r in rows[mode]["table"].items()), flush=True)
-  report = {"run_dir": args.run_dir, "families": families, "envs_per_family": args.envs_per_family,
-            "rows": rows, "stamp": tables.script_stamp(argv)}
+    if args.out:
+      tables.write_report(args.out, report_of(rows))
+
+  rows = probe(args.run_dir, families, args.envs_per_family, modes, args.max_steps,
+               args.physics, after_mode)
+  report = report_of(rows)
   tables.write_report(args.out, report)
   return report
 

@@ -233,7 +233,7 @@ def _dry_run(phase, out, **env):
 
 
 @pytest.mark.parametrize("phase", ["bench", "sweep", "train", "resume", "eval", "resume_eval",
-                                   "lidar", "ppo", "ours"])
+                                   "lidar", "ppo", "ours", "probe"])
 def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, monkeypatch):
   """``benchmarks/device_call.sh PHASE`` (dry run): every piece is under a
   ``timeout``, the timeouts sum to what one 10-minute device command holds
@@ -247,9 +247,9 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
   import gpu_lidar
   import gpu_train
   import peer_ppo
-  from experiments import physics_transfer
+  from experiments import physics_transfer, scan_probe
   from mjx_loco import train
-  mains = {"benchmarks/gpu_suite.py": gpu_suite.main, "mjx_loco.train": train.main,
+  mains = {"experiments/scan_probe.py": scan_probe.main, "benchmarks/gpu_suite.py": gpu_suite.main, "mjx_loco.train": train.main,
            "experiments/physics_transfer.py": physics_transfer.main,
            "benchmarks/gpu_lidar.py": gpu_lidar.main, "benchmarks/gpu_train.py": gpu_train.main,
            "benchmarks/peer_ppo.py": peer_ppo.main}

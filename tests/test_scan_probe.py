@@ -100,8 +100,13 @@ def test_probe_evaluates_each_mode_on_the_same_tasks_and_reports_deltas(monkeypa
     return types.SimpleNamespace(table=table)
 
   monkeypatch.setattr(rollout, "evaluate", fake_evaluate)
-  rows = scan_probe.probe("run", ["flat", "obstacles"], 2)
+  seen = []
+  rows = scan_probe.probe("run", ["flat", "obstacles"], 2,
+                          on_mode=lambda r: seen.append((sorted(r), sorted(r.get("delta", {})))))
   assert set(rows) == {"own", "swapped", "miss", "delta"}
+  # after each mode, what is done so far (a cut-off run keeps it)
+  assert seen == [(["own"], []), (["delta", "own", "swapped"], ["swapped"]),
+                  (["delta", "miss", "own", "swapped"], ["miss", "swapped"])]
   np.testing.assert_array_equal(keys[0], np.asarray(jax.random.PRNGKey(8)))
   assert all((k == keys[0]).all() for k in keys)     # the same tasks for every mode
   assert rows["own"]["table"]["obstacles"]["tcr_mean"] == pytest.approx(0.3)
