@@ -26,7 +26,14 @@ rows are equal by construction (its network never reads the scan): the
 test suite checks that, and the probe reports it as a control.
 
 Writes the per-family tables of the three modes and the per-family
-difference from ``own`` (tcr, success, fall).
+difference from ``own`` (tcr, success, fall), then the ENCODERS' FEATURES
+along a training-style rollout at the evaluation physics (``--feature-steps`` policy steps of
+``--feature-envs`` environments of the run's own task mix, stochastic
+actions): per feature, the fraction of steps it is above 0, its mean and
+its std, for the LiDAR and the proprioception encoders. With the paper's
+ReLU on the last layer a LiDAR feature at 0 on every step is dead, and
+features whose std is far below the proprioception's carry little of
+the scan: either way the head cannot be steered by what the robot sees.
 """
 
 from __future__ import annotations
@@ -82,11 +89,38 @@ def scan_swapped_policy(policy, mode: str, group: int):
   return wrapped
 
 
+def feature_activity(run, env, params, key, num_envs: int, num_steps: int) -> dict:
+  """{"lidar" (absent for a blind policy), "proprio": {"active_fraction",
+  "mean", "std"}: one value per encoder feature} over ``num_steps`` x
+  ``num_envs`` observations of a training-style rollout (module doc)."""
+  import jax.numpy as jnp
+  import numpy as np
+  from brax.training.acme import running_statistics
+  from mjx_loco import networks, rollout
+  res = rollout.rollout(env, run.policy, params, key, num_envs, num_steps, record=("obs",))
+  obs = {k: jnp.asarray(v.reshape((-1,) + v.shape[2:])) for k, v in res.record["obs"].items()}
+  normalizer, policy_params = params
+  obs.update(running_statistics.normalize(networks.normalized_subset(obs), normalizer))
+  lidar_feat, proprio_feat = networks.branch_features(run.cfg.net, env.observation_size,
+                                                      policy_params, obs)
+  out = {}
+  for name, feat in (("lidar", lidar_feat), ("proprio", proprio_feat)):
+    if feat is not None:
+      f = np.asarray(feat, np.float64)
+      out[name] = {"active_fraction": [round(float(v), 4) for v in (f > 0).mean(axis=0)],
+                   "mean": [round(float(v), 4) for v in f.mean(axis=0)],
+                   "std": [round(float(v), 4) for v in f.std(axis=0)]}
+  out["samples"] = int(num_envs * num_steps)
+  return out
+
+
 def probe(run_dir: str, families: Sequence[str], envs_per_family: int,
           modes: Sequence[str] = MODES, max_steps: Optional[int] = None,
-          physics: Optional[str] = None, on_mode: Optional[Callable[[dict], None]] = None) -> dict:
+          physics: Optional[str] = None, on_mode: Optional[Callable[[dict], None]] = None,
+          feature_envs: int = 16, feature_steps: int = 0) -> dict:
   """{mode: {"table": per-family table, "wall_s"}, "delta": {mode: {family:
-  {key: mode - own}}}} for the run's policy on the same tasks. ``physics``:
+  {key: mode - own}}}, "features": ``feature_activity`` (with
+  ``feature_steps`` > 0)} for the run's policy on the same tasks. ``physics``:
   the evaluation physics (default: the run's own). ``on_mode(rows so far)``
   after each mode (the CLI writes its report there: a run cut off keeps
   the modes it finished)."""
@@ -116,6 +150,11 @@ def probe(run_dir: str, families: Sequence[str], envs_per_family: int,
                       for m in others}
     if on_mode is not None:
       on_mode(out)
+  if feature_steps > 0:
+    out["features"] = feature_activity(run, env, params, jax.random.fold_in(key, 1),
+                                       feature_envs, feature_steps)
+    if on_mode is not None:
+      on_mode(out)
   return out
 
 
@@ -134,6 +173,10 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                  help="evaluation physics (default: the run's own)")
   p.add_argument("--max-steps", type=int, default=None,
                  help="cap on the episode length (default: every episode ends by itself)")
+  p.add_argument("--feature-steps", type=int, default=200,
+                 help="policy steps of the encoder-feature rollout (0: none)")
+  p.add_argument("--feature-envs", type=int, default=16,
+                 help="environments of the encoder-feature rollout")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
   families = [f.strip() for f in args.families.split(",") if f.strip()]
@@ -148,6 +191,10 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   if args.envs_per_family < 2:
     raise ValueError(f"envs_per_family={args.envs_per_family!r} is invalid: accepted range "
                      "is [2, inf) (a swapped scan comes from another episode)")
+  for name, lowest in (("feature_steps", 0), ("feature_envs", 1)):
+    if getattr(args, name) < lowest:
+      raise ValueError(f"{name}={getattr(args, name)!r} is invalid: accepted range is "
+                       f"[{lowest}, inf)")
   if not os.path.isdir(args.run_dir):
     raise ValueError(f"run_dir={args.run_dir!r} is invalid: accepted is an existing run "
                      "directory")
@@ -161,15 +208,20 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
             "stamp": stamp}
 
   def after_mode(rows):
-    mode = [m for m in rows if m != "delta"][-1]
-    print(f"{mode} ({rows[mode]['wall_s']:.1f} s): " + ", ".join(
+    if "features" in rows:
+      for name, f in rows["features"].items():
+        if name != "samples":
+          print(f"{name} features: active {f['active_fraction']} std {f['std']}", flush=True)
+    else:
+      mode = [m for m in rows if m != "delta"][-1]
+      print(f"{mode} ({rows[mode]['wall_s']:.1f} s): " + ", ".join(
         f"{fam} tcr {r['tcr_mean']:.3f} success {r['success_mean']:.2f} fall {r['fall_rate']:.2f}"
-        f" (n {r['n']})" for fam, r in rows[mode]["table"].items()), flush=True)
+          f" (n {r['n']})" for fam, r in rows[mode]["table"].items()), flush=True)
     if args.out:
       tables.write_report(args.out, report_of(rows))
 
   rows = probe(args.run_dir, families, args.envs_per_family, modes, args.max_steps,
-               args.physics, after_mode)
+               args.physics, after_mode, args.feature_envs, args.feature_steps)
   report = report_of(rows)
   tables.write_report(args.out, report)
   return report

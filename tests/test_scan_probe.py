@@ -101,7 +101,7 @@ def test_probe_evaluates_each_mode_on_the_same_tasks_and_reports_deltas(monkeypa
 
   monkeypatch.setattr(rollout, "evaluate", fake_evaluate)
   seen = []
-  rows = scan_probe.probe("run", ["flat", "obstacles"], 2,
+  rows = scan_probe.probe("run", ["flat", "obstacles"], 2, feature_steps=0,
                           on_mode=lambda r: seen.append((sorted(r), sorted(r.get("delta", {})))))
   assert set(rows) == {"own", "swapped", "miss", "delta"}
   # after each mode, what is done so far (a cut-off run keeps it)
@@ -117,12 +117,47 @@ def test_probe_evaluates_each_mode_on_the_same_tasks_and_reports_deltas(monkeypa
   assert rows["delta"]["miss"]["obstacles"]["success_mean"] == 0.0
 
 
+@pytest.mark.parametrize("use_lidar, dead", [(True, False), (True, True), (False, False)])
+def test_feature_activity_finds_a_dead_lidar_encoder(use_lidar, dead, monkeypatch):
+  # the rollout is replaced by recorded observations; the features come from
+  # the real network on them, through the run's normaliser
+  cfg = networks.NetworkConfig(use_lidar=use_lidar)
+  nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
+  policy_params = nets.policy_network.init(jax.random.PRNGKey(9))
+  if dead:   # the last LiDAR layer's biases far below any pre-activation: every feature 0
+    enc = policy_params["params"]["lidar_encoder"]
+    enc["hidden_2"]["bias"] = enc["hidden_2"]["bias"] - 1e3
+  obs = _obs(jax.random.PRNGKey(10), 6 * 5)
+  recorded = {k: np.asarray(v).reshape((6, 5) + v.shape[1:]) for k, v in obs.items()}
+
+  def fake_rollout(env, policy, params, key, num_envs, num_steps, record):
+    assert (num_envs, num_steps, record) == (5, 6, ("obs",)) and policy is echo_policy
+    return types.SimpleNamespace(record={"obs": recorded})
+
+  monkeypatch.setattr(rollout, "rollout", fake_rollout)
+  run = types.SimpleNamespace(cfg=types.SimpleNamespace(net=cfg), policy=echo_policy)
+  env = types.SimpleNamespace(observation_size=OBS)
+  norm = networks.init_normalizer(OBS)
+  got = scan_probe.feature_activity(run, env, (norm, policy_params), None, 5, 6)
+  assert got["samples"] == 30
+  lidar, proprio = networks.branch_features(cfg, OBS, policy_params, obs)
+  np.testing.assert_allclose(got["proprio"]["std"], np.asarray(proprio).std(0), atol=1e-4)
+  if not use_lidar:
+    assert "lidar" not in got
+    return
+  active = np.asarray(got["lidar"]["active_fraction"])
+  np.testing.assert_allclose(active, (np.asarray(lidar) > 0).mean(0), atol=1e-4)
+  assert (active == 0).all() == dead and (np.asarray(got["lidar"]["std"]) == 0).all() == dead
+
+
 @pytest.mark.parametrize("argv, text", [
     (["/nonexistent/run"], "run_dir='/nonexistent/run'"),
     ([".", "--families", "lava"], "families='lava'"),
     ([".", "--envs-per-family", "1"], "envs_per_family=1"),
     ([".", "--modes", "own,blank"], "modes='own,blank'"),
     ([".", "--modes", "own,own"], "modes='own,own'"),
+    ([".", "--feature-steps", "-1"], "feature_steps=-1"),
+    ([".", "--feature-envs", "0"], "feature_envs=0"),
 ])
 def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
   with pytest.raises(ValueError, match="invalid") as e:
