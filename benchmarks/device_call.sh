@@ -216,7 +216,7 @@ elif [ "$phase" = eval ]; then
   run timeout 570 python experiments/physics_transfer.py "$rundir" --physics paper \
     --envs-per-family 84 --out "$OUT/physics_transfer_84pf.json" > "$OUT/eval.log" 2>&1
 elif [ "$phase" = probe ]; then
-  # Issue 7: does a trained policy use its scan? The same 240 tasks (48 of
+  # Issue 7: does a trained policy use its scan? The same 240 tasks (40 of
   # each family with something to see, and flat) evaluated three times at
   # the paper's 1 kHz: with its own scan, another episode's of the same
   # family, and every ray a miss (experiments/scan_probe.py). Each mode
@@ -225,7 +225,7 @@ elif [ "$phase" = probe ]; then
   # with policy/ (default: the committed GPU run).
   run timeout 560 python experiments/scan_probe.py \
     "${PROBE_RUN:-experiments/results/gpu_fast_2026-12-20_0a2ce1f}" --physics paper \
-    --families holes,gaps,stairs,obstacles,flat --envs-per-family 48 \
+    --families holes,gaps,stairs_up,stairs_down,obstacles,flat --envs-per-family 40 \
     --out "$OUT/scan_probe.json" > "$OUT/scan_probe.log" 2>&1
 elif [ "$phase" = ppo ]; then
   # Issue 7: Playground's own Go1 rough-terrain PPO recipe (8192 envs),

@@ -265,6 +265,10 @@ def test_device_call_pieces_parse_and_fit_one_device_command(phase, tmp_path, mo
     program, argv = (cmd[4], cmd[5:]) if cmd[3] == "-m" else (cmd[3], cmd[4:])
     with pytest.raises(_Parsed) as parsed:
       mains[program](argv)
+    if "--families" in argv:   # checked after parsing by the programs: a typo fails here
+      from mjx_loco import terrain
+      names = argv[argv.index("--families") + 1].split(",")
+      assert set(names) <= set(terrain.FAMILIES), (phase, names)
     if program == "mjx_loco.train":
       # start-up and the task pool's reset run before the --minutes budget
       # starts: 84 s for the GPU preset on a cold H100
