@@ -62,11 +62,13 @@ class NetworkConfig:
   # (Andrychowicz et al. 2021, "What matters in on-policy RL": 0.01).
   policy_head_init_scale: float = 0.01
   # ReLU on the encoders' last layer too (the paper: "ReLU for all layers").
-  # Its 4 features can then all sit at 0 for every real scan: in the CPU
-  # preset's obstacle runs one LiDAR encoder was dead (every feature 0 on
-  # every step) and the others nearly constant (std 0.02-0.035 against the
-  # proprioception's 0.1-0.5; experiments/scan_probe.py). False: a linear
-  # last layer, whose features cannot die.
+  # Its 4 features can then all sit at 0 for every real scan: one of the
+  # CPU preset's obstacle runs has a dead LiDAR encoder (every feature 0
+  # on every step: experiments/scan_probe.py on
+  # experiments/results/lidar_blind_obstacles_cpu_2026-12-21/full4x_seed1).
+  # False: a linear last layer, whose features cannot die (on CPU it did
+  # not make the policies read the scan either:
+  # experiments/results/linear_features_obstacles_cpu_2026-12-21).
   encoder_activate_final: bool = True
 
   def __post_init__(self):

@@ -733,7 +733,7 @@ def main(argv=None):
                  help="the encoders' last layer (their 4 features) without ReLU, so no "
                       "feature can sit at 0 for every input; default: ReLU on every layer, "
                       "as the paper. With it, a dead LiDAR encoder (every feature 0 on "
-                      "every scan: one of the CPU preset's obstacle runs, "
+                      "every scan, as in one of the CPU preset's obstacle runs: "
                       "experiments/scan_probe.py) cannot happen")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
