@@ -23,7 +23,6 @@ given count), for the policy and the open-loop TG, and prints and writes:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -42,12 +41,10 @@ def measure(run_dir: str, families: Sequence[str], envs_per_family: int,
   dict per episode) and ``by_bearing`` (the table by bearing bin)."""
   import jax
   import numpy as np
-  from mjx_loco import env as nav_env
-  from mjx_loco import robot, rollout, train
+  from experiments import tables
+  from mjx_loco import rollout, train
   run, params = train.load_policy(run_dir)
-  env = run.env
-  if physics is not None and robot.physics_preset(physics) != run.cfg.env.physics:
-    env = nav_env.NavEnv(dataclasses.replace(run.cfg.env, physics=robot.physics_preset(physics)))
+  env = tables.run_env_at(run, physics)
   key = jax.random.PRNGKey(run.cfg.seed + 1)
   who = {"policy": (run.policy, params, True)}
   if baseline:
@@ -84,11 +81,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
   p.add_argument("--no-baseline", action="store_true", help="skip the open-loop TG")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
-  families = [f.strip() for f in args.families.split(",") if f.strip()]
-  bad = [f for f in families if f not in terrain.FAMILIES]
-  if not families or bad:
-    raise ValueError(f"families={args.families!r} is invalid: accepted values are "
-                     f"comma-separated names of {terrain.FAMILIES}")
+  from experiments import tables
+  families = tables.family_names(args.families)
   if args.envs_per_family < 1:
     raise ValueError(f"envs_per_family={args.envs_per_family!r} is invalid: accepted range "
                      "is [1, inf)")
@@ -96,7 +90,6 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     raise ValueError(f"run_dir={args.run_dir!r} is invalid: accepted is an existing run "
                      "directory")
   jax_cache.enable_from_env()
-  from experiments import tables
   rows = measure(args.run_dir, families, args.envs_per_family, args.physics, args.max_steps,
                  not args.no_baseline)
   for name, row in rows.items():

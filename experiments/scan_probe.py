@@ -124,15 +124,11 @@ def probe(run_dir: str, families: Sequence[str], envs_per_family: int,
   the evaluation physics (default: the run's own). ``on_mode(rows so far)``
   after each mode (the CLI writes its report there: a run cut off keeps
   the modes it finished)."""
-  import dataclasses
-
   import jax
-  from mjx_loco import env as nav_env
-  from mjx_loco import robot, rollout, train
+  from experiments import tables
+  from mjx_loco import rollout, train
   run, params = train.load_policy(run_dir)
-  env = run.env
-  if physics is not None and robot.physics_preset(physics) != run.cfg.env.physics:
-    env = nav_env.NavEnv(dataclasses.replace(run.cfg.env, physics=robot.physics_preset(physics)))
+  env = tables.run_env_at(run, physics)
   key = jax.random.PRNGKey(run.cfg.seed + 1)
   out = {}
   for mode in modes:
@@ -179,11 +175,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                  help="environments of the encoder-feature rollout")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
-  families = [f.strip() for f in args.families.split(",") if f.strip()]
-  bad = [f for f in families if f not in terrain.FAMILIES]
-  if not families or bad:
-    raise ValueError(f"families={args.families!r} is invalid: accepted values are "
-                     f"comma-separated names of {terrain.FAMILIES}")
+  from experiments import tables
+  families = tables.family_names(args.families)
   modes = [m.strip() for m in args.modes.split(",") if m.strip()]
   if not modes or any(m not in MODES for m in modes) or len(set(modes)) != len(modes):
     raise ValueError(f"modes={args.modes!r} is invalid: accepted values are distinct "
@@ -199,7 +192,6 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
     raise ValueError(f"run_dir={args.run_dir!r} is invalid: accepted is an existing run "
                      "directory")
   jax_cache.enable_from_env()
-  from experiments import tables
   stamp = tables.script_stamp(argv)
 
   def report_of(rows):

@@ -457,6 +457,28 @@ def episodes_by_scene(res) -> dict:
           for s in SCENES}
 
 
+def family_names(text: str) -> list:
+  """The family names of a comma-separated ``--families`` flag; ValueError
+  naming the flag and the accepted names for an empty list or an unknown
+  name (before anything loads)."""
+  from mjx_loco import terrain
+  families = [f.strip() for f in text.split(",") if f.strip()]
+  if not families or any(f not in terrain.FAMILIES for f in families):
+    raise ValueError(f"families={text!r} is invalid: accepted values are comma-separated "
+                     f"names of {terrain.FAMILIES}")
+  return families
+
+
+def run_env_at(run, physics: Optional[str]):
+  """The run's environment, or the same config at ``physics`` (a
+  ``robot.PRESETS`` name; None: the run's own physics)."""
+  from mjx_loco import env as nav_env
+  from mjx_loco import robot
+  if physics is None or robot.physics_preset(physics) == run.cfg.env.physics:
+    return run.env
+  return nav_env.NavEnv(dataclasses.replace(run.cfg.env, physics=robot.physics_preset(physics)))
+
+
 def script_stamp(argv) -> dict:
   """How a script's JSON came about: revision, device, command line, date."""
   return {"revision": git_revision(), "device_kind": device_kind(), "command": list(sys.argv),
