@@ -254,11 +254,6 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                                   pmtg=dataclasses.replace(env_cfg.pmtg, action_mode="reactive"))
   elif variant == "blind":
     net_cfg = dataclasses.replace(net_cfg, use_lidar=False)
-  if linear_features is not None:
-    if not isinstance(linear_features, bool):
-      raise ValueError(f"linear_features={linear_features!r} is invalid: accepted values are "
-                       "True, False or None")
-    net_cfg = dataclasses.replace(net_cfg, encoder_activate_final=not linear_features)
   elif variant == "sequential":
     env_cfg = dataclasses.replace(
         env_cfg, terrain=dataclasses.replace(env_cfg.terrain, schedule="sequential"))
@@ -268,6 +263,11 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                        "accepted is exactly one family name")
   elif variant == "curriculum":
     env_cfg = dataclasses.replace(env_cfg, curriculum=nav_env.CurriculumConfig(enabled=True))
+  if linear_features is not None:
+    if not isinstance(linear_features, bool):
+      raise ValueError(f"linear_features={linear_features!r} is invalid: accepted values are "
+                       "True, False or None")
+    net_cfg = dataclasses.replace(net_cfg, encoder_activate_final=not linear_features)
   if steering is not None:
     if variant == "reactive" and steering:
       raise ValueError(f"steering={steering!r} is invalid for variant='reactive': accepted "

@@ -333,6 +333,16 @@ def test_linear_features_reach_both_networks_and_the_recipe(main_configs):
     again = train.make_config(**{k: v for k, v in recipe})
     assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
         cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
+  # the flag leaves every variant's own change in place (it once cut the
+  # variant chain: sequential, single_family and curriculum were dropped)
+  for variant, families in (("sequential", None), ("single_family", ("holes",)),
+                            ("curriculum", None), ("reactive", None)):
+    plain = train.make_config("cpu", variant, families=families)
+    cfg = train.make_config("cpu", variant, families=families, linear_features=True)
+    assert cfg.env == plain.env and not cfg.net.encoder_activate_final, variant
+    assert dataclasses.replace(cfg.net, encoder_activate_final=True) == plain.net, variant
+  with pytest.raises(ValueError, match="families=None is invalid for variant='single_family'"):
+    train.make_config("cpu", "single_family", linear_features=True)
   with pytest.raises(ValueError, match="linear_features='yes' is invalid"):
     train.make_config("cpu", linear_features="yes")
   seen = main_configs
