@@ -131,7 +131,13 @@ def test_linear_features_can_go_negative_and_relu_features_cannot(activate_final
   value_params = nets.value_network.init(jax.random.PRNGKey(8))
   assert _kernels(value_params, "lidar_encoder") == [(128, 32), (32, 16), (16, 4)]
   norm = networks.init_normalizer(OBS)
-  assert np.isfinite(np.asarray(nets.value_network.apply(norm, value_params, obs))).all()
+  value = np.asarray(nets.value_network.apply(norm, value_params, obs))
+  assert np.isfinite(value).all()
+  # the value network's encoders follow the flag too: the same weights give
+  # other values once the ReLU clips the (now negative) features
+  relu_nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize)
+  relu_value = np.asarray(relu_nets.value_network.apply(norm, value_params, obs))
+  assert np.allclose(value, relu_value) == activate_final
 
 
 def test_network_flags_must_be_bools():
