@@ -34,6 +34,8 @@
 #                                   # (train --max-grad-norm), in runs/g10[...]_g<c>
 #   RANDOM_PHASE=1 bash benchmarks/device_call.sh train  # random initial TG phase
 #                                   # (train --random-initial-phase), in runs/g10[...]_p
+#   NORMALIZE_LIDAR=1 bash benchmarks/device_call.sh train  # the scan through the running
+#                                   # normaliser (train --normalize-lidar), in runs/g10[...]_n
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -131,6 +133,16 @@ case "${RANDOM_PHASE:-}" in
   "") ;;
   1) train_flags+=(--random-initial-phase); rundir="${rundir}_p" ;;
   *) echo "RANDOM_PHASE=$RANDOM_PHASE: accepted 1 (or unset)" >&2; exit 2 ;;
+esac
+# NORMALIZE_LIDAR=1: the scan through the running normaliser (train
+# --normalize-lidar), in runs/g10[...]_n; not with VARIANT=blind.
+case "${NORMALIZE_LIDAR:-}" in
+  "") ;;
+  1) if [ "$variant" = blind ]; then
+       echo "NORMALIZE_LIDAR=1: accepted only without VARIANT=blind (no scan)" >&2; exit 2
+     fi
+     train_flags+=(--normalize-lidar); rundir="${rundir}_n" ;;
+  *) echo "NORMALIZE_LIDAR=$NORMALIZE_LIDAR: accepted 1 (or unset)" >&2; exit 2 ;;
 esac
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 

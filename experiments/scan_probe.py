@@ -100,7 +100,8 @@ def feature_activity(run, env, params, key, num_envs: int, num_steps: int) -> di
   res = rollout.rollout(env, run.policy, params, key, num_envs, num_steps, record=("obs",))
   obs = {k: jnp.asarray(v.reshape((-1,) + v.shape[2:])) for k, v in res.record["obs"].items()}
   normalizer, policy_params = params
-  obs.update(running_statistics.normalize(networks.normalized_subset(obs), normalizer))
+  obs.update(running_statistics.normalize(networks.normalized_subset(obs, run.cfg.net),
+                                          normalizer))
   lidar_feat, proprio_feat = networks.branch_features(run.cfg.net, env.observation_size,
                                                       policy_params, obs)
   out = {}

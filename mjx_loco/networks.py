@@ -15,13 +15,23 @@ reads ``obs['lidar']``: the paper's no-LiDAR ablation.
 LiDAR scan bypasses it: it is already in [0, 1], and many of its rays read
 near-constant max range, whose tiny running std would blow them up. The
 training loop initialises and updates the normaliser on
-``normalized_subset(obs)`` only; the networks apply it to that subset.
+``normalized_subset(obs, config)`` only (``update_normalizer``); the
+networks apply it to that subset.
+
+``NetworkConfig.normalize_lidar`` (off by default; not the paper's) puts the
+scan through the running normaliser too, each ray with its own mean and a
+std held at ``lidar_std_floor`` or above, so near-constant rays are not
+blown up. Why: under Adam a branch learns at a speed set by its inputs'
+scale, and a ground-hitting ray varies by ~0.01 of the range (10 cm in
+10 m) against the standardised proprioception's 1 (the CPU obstacle
+runs' LiDAR features were 6 and 15 times less variable than the
+proprioception's: experiments/results/linear_features_obstacles_cpu_2026-12-21).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Mapping, Sequence
+from typing import Mapping, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -70,10 +80,17 @@ class NetworkConfig:
   # not make the policies read the scan either:
   # experiments/results/linear_features_obstacles_cpu_2026-12-21).
   encoder_activate_final: bool = True
+  # The scan through the running normaliser (module doc); off: the paper's
+  # [0, 1] ranges as they are. lidar_std_floor is in units of max_range:
+  # 0.05 is 0.5 m at 10 m, 25 times the sensor's 2 cm range noise, so a
+  # ray that nearly always misses and once hits a pillar 7 m away reads
+  # 14 std, not thousands.
+  normalize_lidar: bool = False
+  lidar_std_floor: float = 0.05
 
   def __post_init__(self):
     store_python_numbers(self)
-    for name in ("use_lidar", "critic_privileged", "encoder_activate_final"):
+    for name in ("use_lidar", "critic_privileged", "encoder_activate_final", "normalize_lidar"):
       if not isinstance(getattr(self, name), bool):
         raise ValueError(f"{name}={getattr(self, name)!r} is invalid: accepted values are "
                          "True or False")
@@ -85,11 +102,38 @@ class NetworkConfig:
     if not self.policy_head_init_scale > 0:
       raise ValueError(f"policy_head_init_scale={self.policy_head_init_scale!r} is invalid: "
                        "accepted range is (0, inf)")
+    if not (isinstance(self.lidar_std_floor, (int, float)) and 0.0 < self.lidar_std_floor <= 1.0):
+      raise ValueError(f"lidar_std_floor={self.lidar_std_floor!r} is invalid: accepted range "
+                       "is (0, 1] (units of the LiDAR's max range)")
+    object.__setattr__(self, "lidar_std_floor", float(self.lidar_std_floor))
+    if self.normalize_lidar and not self.use_lidar:
+      raise ValueError("normalize_lidar=True is invalid with use_lidar=False: accepted is "
+                       "False for the blind variant (it has no scan to normalise)")
 
 
-def normalized_subset(obs: Mapping[str, jax.Array]) -> dict:
+def normalized_keys(config: Optional[NetworkConfig] = None) -> tuple:
+  """The observation keys that go through the running normaliser."""
+  lidar = config is not None and config.use_lidar and config.normalize_lidar
+  return NORMALIZED_KEYS + ((LIDAR_KEY,) if lidar else ())
+
+
+def normalized_subset(obs: Mapping[str, jax.Array],
+                      config: Optional[NetworkConfig] = None) -> dict:
   """The observation entries that go through the running normaliser."""
-  return {k: obs[k] for k in NORMALIZED_KEYS if k in obs}
+  return {k: obs[k] for k in normalized_keys(config) if k in obs}
+
+
+def update_normalizer(state: running_statistics.RunningStatisticsState, obs,
+                      config: Optional[NetworkConfig] = None, pmap_axis_name=None):
+  """Brax's running-statistics update on ``normalized_subset(obs, config)``,
+  the scan's std then held at ``config.lidar_std_floor`` or above."""
+  state = running_statistics.update(state, normalized_subset(obs, config),
+                                    pmap_axis_name=pmap_axis_name)
+  if LIDAR_KEY not in state.std:
+    return state
+  std = dict(state.std)
+  std[LIDAR_KEY] = jnp.maximum(std[LIDAR_KEY], config.lidar_std_floor)
+  return state.replace(std=std)
 
 
 class VisualLocomotionNet(linen.Module):
@@ -124,9 +168,9 @@ class VisualLocomotionNet(linen.Module):
                              activation=linen.relu, name="head")(x)
 
 
-def _preprocess(obs, processor_params, preprocess_observations_fn):
+def _preprocess(obs, processor_params, preprocess_observations_fn, config):
   obs = dict(obs)
-  obs.update(preprocess_observations_fn(normalized_subset(obs), processor_params))
+  obs.update(preprocess_observations_fn(normalized_subset(obs, config), processor_params))
   return obs
 
 
@@ -139,7 +183,7 @@ def _scale_last_layer(params, scale):
 
 
 def _feedforward(module: VisualLocomotionNet, observation_size, preprocess_observations_fn,
-                 param_transform=None, last_layer_scale=1.0):
+                 config: NetworkConfig, param_transform=None, last_layer_scale=1.0):
   dummy = {k: jnp.zeros((1,) + tuple(v)) for k, v in observation_size.items()}
 
   def init(key):
@@ -147,7 +191,7 @@ def _feedforward(module: VisualLocomotionNet, observation_size, preprocess_obser
     return params if last_layer_scale == 1.0 else _scale_last_layer(params, last_layer_scale)
 
   def apply(processor_params, params, obs):
-    obs = _preprocess(obs, processor_params, preprocess_observations_fn)
+    obs = _preprocess(obs, processor_params, preprocess_observations_fn, config)
     out = module.apply(params, obs)
     return out if param_transform is None else param_transform(out)
 
@@ -178,18 +222,19 @@ def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
     return jnp.concatenate([loc, raw_scale + shift], axis=-1)
 
   return ppo_networks.PPONetworks(
-      policy_network=_feedforward(policy, observation_size, preprocess_observations_fn,
+      policy_network=_feedforward(policy, observation_size, preprocess_observations_fn, config,
                                   policy_params_transform, config.policy_head_init_scale),
-      value_network=_feedforward(value, observation_size, preprocess_observations_fn,
+      value_network=_feedforward(value, observation_size, preprocess_observations_fn, config,
                                  lambda v: jnp.squeeze(v, axis=-1)),
       parametric_action_distribution=dist)
 
 
-def init_normalizer(observation_size: Mapping[str, tuple]):
+def init_normalizer(observation_size: Mapping[str, tuple],
+                    config: Optional[NetworkConfig] = None):
   """Running statistics over the normalised subset of the observation."""
   return running_statistics.init_state(
       {k: jax.ShapeDtypeStruct(tuple(v), jnp.float32)
-       for k, v in normalized_subset(observation_size).items()})
+       for k, v in normalized_subset(observation_size, config).items()})
 
 
 def branch_features(config: NetworkConfig, observation_size, params, obs):

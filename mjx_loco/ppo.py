@@ -242,7 +242,7 @@ class Trainer:
         policy=self.network.policy_network.init(key_policy),
         value=self.network.value_network.init(key_value))
     state = TrainingState(params=params,
-                          normalizer=networks.init_normalizer(self.observation_size),
+                          normalizer=networks.init_normalizer(self.observation_size, self.net_cfg),
                           optimizer_state=self.optimizer.init(params),
                           env_steps=brax_types.UInt64(hi=0, lo=0),
                           key=key_train)
@@ -289,8 +289,8 @@ class Trainer:
                                              cfg.unroll_length, extra_fields=self.extra_fields)
     # (time, envs, ...) -> (envs, time, ...): Brax's loss wants [B, T]
     data = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)
-    normalizer = running_statistics.update(
-        state.normalizer, networks.normalized_subset(data.observation), pmap_axis_name=AXIS)
+    normalizer = networks.update_normalizer(state.normalizer, data.observation, self.net_cfg,
+                                            pmap_axis_name=AXIS)
 
     def minibatch(carry, batch):
       opt_state, params, k = carry

@@ -115,7 +115,8 @@ class TrainConfig:
 _LATER_FIELDS = ("eval_physics",)
 # Nested fields added later, left out at their default value (as above).
 _LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0),
-                          (("net", "encoder_activate_final"), True))
+                          (("net", "encoder_activate_final"), True),
+                          (("net", "normalize_lidar"), False), (("net", "lidar_std_floor"), 0.05))
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -175,7 +176,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 reward: Optional[str] = None, physics: Optional[str] = None,
                 steering: Optional[float] = None, max_bearing_deg: Optional[float] = None,
                 random_initial_phase: Optional[bool] = None,
-                linear_features: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
+                linear_features: Optional[bool] = None,
+                normalize_lidar: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -192,7 +194,11 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   ``env.EnvConfig.random_initial_phase``).
   ``linear_features``: None or False (ReLU on every encoder layer, as the
   paper) or True (the encoders' last layer linear:
-  ``networks.NetworkConfig.encoder_activate_final`` False)."""
+  ``networks.NetworkConfig.encoder_activate_final`` False).
+  ``normalize_lidar``: None or False (the scan bypasses the running
+  normaliser, as the issue asks) or True (each ray standardised by the
+  running normaliser, std floored: ``networks.NetworkConfig.normalize_lidar``);
+  not for the blind variant."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -211,6 +217,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["random_initial_phase"] = random_initial_phase
   if linear_features is not None:
     recipe["linear_features"] = linear_features
+  if normalize_lidar is not None:
+    recipe["normalize_lidar"] = normalize_lidar
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -268,6 +276,14 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
       raise ValueError(f"linear_features={linear_features!r} is invalid: accepted values are "
                        "True, False or None")
     net_cfg = dataclasses.replace(net_cfg, encoder_activate_final=not linear_features)
+  if normalize_lidar is not None:
+    if not isinstance(normalize_lidar, bool):
+      raise ValueError(f"normalize_lidar={normalize_lidar!r} is invalid: accepted values are "
+                       "True, False or None")
+    if normalize_lidar and not net_cfg.use_lidar:
+      raise ValueError(f"normalize_lidar=True is invalid for variant={variant!r}: accepted is "
+                       "False or None (the blind variant has no scan)")
+    net_cfg = dataclasses.replace(net_cfg, normalize_lidar=normalize_lidar)
   if steering is not None:
     if variant == "reactive" and steering:
       raise ValueError(f"steering={steering!r} is invalid for variant='reactive': accepted "
@@ -645,7 +661,7 @@ def load_policy(run_dir: str, cfg: Optional[TrainConfig] = None):
 
 def _policy_template(run: Run) -> dict:
   """The shapes of an exported policy, without building any env state."""
-  return {"normalizer": networks.init_normalizer(run.env.observation_size),
+  return {"normalizer": networks.init_normalizer(run.env.observation_size, run.cfg.net),
           "policy": run.trainer.network.policy_network.init(jax.random.PRNGKey(0))}
 
 
@@ -735,6 +751,13 @@ def main(argv=None):
                       "as the paper. With it, a dead LiDAR encoder (every feature 0 on "
                       "every scan, as in one of the CPU preset's obstacle runs: "
                       "experiments/scan_probe.py) cannot happen")
+  p.add_argument("--normalize-lidar", action="store_true", default=None,
+                 help="put the LiDAR scan through the running observation normaliser, each "
+                      "ray with its own mean and std (the std held at 0.05 of the range or "
+                      "above); default: the scan enters as ranges in [0, 1], bypassing the "
+                      "normaliser (the paper's input). Why: a ground ray varies by ~0.01 "
+                      "against the normalised proprioception's 1, and under Adam a branch "
+                      "learns at its inputs' scale. Not with --variant blind")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -809,7 +832,7 @@ def main(argv=None):
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
                     args.max_bearing, args.random_initial_phase, args.linear_features,
-                    **overrides)
+                    args.normalize_lidar, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -365,6 +365,14 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
   assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5_m1_p" == logged[1][4]
   bad, logged = _dry_run("train", tmp_path / "p_bad", RANDOM_PHASE="yes")
   assert bad.returncode == 2 and "RANDOM_PHASE=yes" in bad.stderr and not logged
+  _, logged = _dry_run("resume_eval", tmp_path / "n_eval", STEERING="0.5", SYMMETRY="1",
+                       RANDOM_PHASE="1", NORMALIZE_LIDAR="1", NO_BASELINE="1")
+  assert "--normalize-lidar" in logged[0]
+  assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5_m1_p_n" == logged[1][4]
+  for env, name in (({"NORMALIZE_LIDAR": "yes"}, "NORMALIZE_LIDAR=yes"),
+                    ({"NORMALIZE_LIDAR": "1", "VARIANT": "blind"}, "NORMALIZE_LIDAR=1")):
+    bad, logged = _dry_run("train", tmp_path / "n_bad", **env)
+    assert bad.returncode == 2 and name in bad.stderr and not logged
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 

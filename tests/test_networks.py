@@ -143,3 +143,54 @@ def test_linear_features_can_go_negative_and_relu_features_cannot(activate_final
 def test_network_flags_must_be_bools():
   with pytest.raises(ValueError, match="encoder_activate_final=1 is invalid"):
     networks.NetworkConfig(encoder_activate_final=1)
+
+
+def test_normalize_lidar_standardises_each_ray_with_a_std_floor():
+  # Off (the default, the spec) the scan is not in the statistics;
+  # on, each ray gets its own mean and std, the std held at the floor so a
+  # near-constant ray is not divided by ~0.
+  cfg = networks.NetworkConfig(normalize_lidar=True, lidar_std_floor=0.05)
+  assert networks.normalized_keys() == networks.normalized_keys(networks.NetworkConfig())
+  assert "lidar" in networks.normalized_keys(cfg)
+  norm = networks.init_normalizer(OBS, cfg)
+  assert set(norm.mean) == {"proprio", "target", "lidar"}
+  obs = _obs(jax.random.PRNGKey(9), batch=512)
+  n = OBS["lidar"][0]
+  # rays 0..n/2-1 vary (std 0.3 of the range), the rest read a constant 1.0
+  wide = 0.5 + 0.3 * jax.random.normal(jax.random.PRNGKey(10), (512, n // 2))
+  obs["lidar"] = jnp.concatenate([wide, jnp.ones((512, n - n // 2))], axis=1)
+  norm = networks.update_normalizer(norm, obs, cfg)
+  std = np.asarray(norm.std["lidar"])
+  np.testing.assert_allclose(std[:n // 2], 0.3, rtol=0.15)
+  np.testing.assert_allclose(std[n // 2:], 0.05, rtol=1e-6)      # floored, not ~0
+  np.testing.assert_allclose(np.asarray(norm.mean["lidar"])[n // 2:], 1.0, rtol=1e-6)
+  # the proprioception's statistics are Brax's own, unfloored
+  plain = running_statistics.update(networks.init_normalizer(OBS, cfg),
+                                    networks.normalized_subset(obs, cfg))
+  np.testing.assert_array_equal(np.asarray(norm.std["proprio"]), np.asarray(plain.std["proprio"]))
+  # the networks apply it: the policy sees the standardised scan
+  nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
+  params = nets.policy_network.init(jax.random.PRNGKey(11))
+  standardised = dict(obs, lidar=(obs["lidar"] - norm.mean["lidar"]) / norm.std["lidar"])
+  raw_net = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize)
+  proprio_norm = running_statistics.update(networks.init_normalizer(OBS),
+                                           networks.normalized_subset(obs))
+  np.testing.assert_allclose(
+      np.asarray(nets.policy_network.apply(norm, params, obs)),
+      np.asarray(raw_net.policy_network.apply(proprio_norm, params, standardised)),
+      rtol=1e-5, atol=1e-5)
+  # a pillar on a constant ray reads (0.3 - 1) / 0.05 = -14 std, finite
+  hit = dict(obs, lidar=obs["lidar"].at[:, -1].set(0.3))
+  assert np.isfinite(np.asarray(nets.policy_network.apply(norm, params, hit))).all()
+
+
+def test_normalize_lidar_settings_are_checked():
+  with pytest.raises(ValueError, match="normalize_lidar=1 is invalid"):
+    networks.NetworkConfig(normalize_lidar=1)
+  for bad in (0.0, -0.1, 1.5, float("nan")):
+    with pytest.raises(ValueError, match=f"lidar_std_floor={bad!r} is invalid: accepted range "
+                                         r"is \(0, 1\]"):
+      networks.NetworkConfig(normalize_lidar=True, lidar_std_floor=bad)
+  assert networks.NetworkConfig(lidar_std_floor=1).lidar_std_floor == 1.0
+  with pytest.raises(ValueError, match="normalize_lidar=True is invalid with use_lidar=False"):
+    networks.NetworkConfig(normalize_lidar=True, use_lidar=False)

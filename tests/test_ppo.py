@@ -84,6 +84,30 @@ def test_the_step_count_passes_int32_and_uint32(trainer):
   assert ppo.env_steps_of(state) == below + CFG.steps_per_iteration > 2**32
 
 
+def test_normalize_lidar_gives_the_scan_running_statistics_in_the_loop(trainer):
+  # The toy's 'lidar' is the distance to the target repeated 4 times (std
+  # ~0.5 over a run). Off by default: no statistics for it at all.
+  state, env_state = trainer.init(seed=5)
+  assert "lidar" not in state.normalizer.mean
+  for floor in (0.05, 1.0):
+    net = dataclasses.replace(NET, normalize_lidar=True, lidar_std_floor=floor)
+    env = PointNav()
+    t = ppo.Trainer(brax_wrappers.wrap(env, episode_length=30, action_repeat=1), CFG, net,
+                    env.observation_size, env.action_size,
+                    extra_fields=("truncation", "episode_done", "episode_metrics"))
+    state, env_state = t.init(seed=5)
+    state, env_state, metrics = _run(t, state, env_state, 3)
+    norm = jax.tree_util.tree_map(lambda x: np.asarray(x)[0], state.normalizer)
+    mean, std = norm.mean["lidar"], norm.std["lidar"]
+    assert mean.shape == (4,) and np.ptp(mean) < 1e-5 and 0.2 < mean[0] < 2.0, mean
+    count = float(norm.count.to_numpy())
+    assert count == 3 * CFG.steps_per_iteration
+    raw = np.sqrt(norm.summed_variance["lidar"] / count)    # Brax's own std, unfloored
+    np.testing.assert_allclose(std, np.maximum(raw, floor), rtol=1e-6)
+    assert (raw[0] < floor) == (floor == 1.0), (raw, floor)       # the floor acts only at 1.0
+    assert all(np.isfinite(m["total_loss"]) for m in metrics)
+
+
 def test_resume_from_checkpoint_matches_uninterrupted_run(trainer, tmp_path):
   state, env_state = trainer.init(seed=3)
   s_full, e_full, _ = _run(trainer, state, env_state, 4)

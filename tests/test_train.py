@@ -351,6 +351,35 @@ def test_linear_features_reach_both_networks_and_the_recipe(main_configs):
   assert not seen[0].net.encoder_activate_final and seen[1].net.encoder_activate_final
 
 
+def test_normalize_lidar_reaches_the_networks_and_the_recipe_only_when_given(main_configs):
+  from mjx_loco import checkpoint
+  base = train.make_config("cpu")
+  assert not base.net.normalize_lidar                   # the spec: the scan bypasses it
+  assert "normalize_lidar" not in dict(base.recipe)
+  assert not {"normalize_lidar", "lidar_std_floor"} & set(base.to_json()["net"])
+  cfg = train.make_config("cpu", normalize_lidar=True)
+  assert cfg.net.normalize_lidar and ("normalize_lidar", True) in cfg.recipe
+  assert dataclasses.replace(cfg.net, normalize_lidar=False) == base.net
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
+  for variant, families in (("sequential", None), ("single_family", ("holes",)),
+                            ("curriculum", None), ("reactive", None)):
+    plain = train.make_config("cpu", variant, families=families)
+    cfg = train.make_config("cpu", variant, families=families, normalize_lidar=True)
+    assert cfg.env == plain.env and cfg.net.normalize_lidar, variant
+  with pytest.raises(ValueError, match="normalize_lidar=True is invalid for variant='blind'"):
+    train.make_config("cpu", "blind", normalize_lidar=True)
+  assert not train.make_config("cpu", "blind", normalize_lidar=False).net.normalize_lidar
+  with pytest.raises(ValueError, match="normalize_lidar='yes' is invalid"):
+    train.make_config("cpu", normalize_lidar="yes")
+  seen = main_configs
+  train.main(["--steps", "122880", "--normalize-lidar"])
+  train.main(["--steps", "122880"])
+  assert seen[0].net.normalize_lidar and not seen[1].net.normalize_lidar
+
+
 @pytest.mark.parametrize("flag, field, value, default, bad", [
     ("--reward-scaling", "reward_scaling", 0.01, 1.0, ("0",)),
     ("--max-grad-norm", "max_grad_norm", 100.0, 1.0, ("0", "-1", "inf", "nan")),
