@@ -34,6 +34,9 @@ its std, for the LiDAR and the proprioception encoders. With the paper's
 ReLU on the last layer a LiDAR feature at 0 on every step is dead, and
 features whose std is far below the proprioception's carry little of
 the scan: either way the head cannot be steered by what the robot sees.
+The same rollout's raw scans give each ray's std (``"scan"``: quantiles
+over the rays, in units of the range): the size of the signal the LiDAR
+encoder gets, beside the normalised proprioception's std of about 1.
 """
 
 from __future__ import annotations
@@ -89,22 +92,41 @@ def scan_swapped_policy(policy, mode: str, group: int):
   return wrapped
 
 
+def scan_variation(scans) -> dict:
+  """How much each ray of the raw scans (samples x rays, in [0, 1]) varies:
+  quantiles over the rays of each ray's std, and the fractions of rays
+  whose std is below 0.01 and 0.05 of the range, or that always miss."""
+  import numpy as np
+  std = scans.std(axis=0)
+  q = np.quantile(std, [0.1, 0.5, 0.9])
+  return {"rays": int(scans.shape[1]),
+          "ray_std_p10": round(float(q[0]), 5), "ray_std_median": round(float(q[1]), 5),
+          "ray_std_p90": round(float(q[2]), 5), "ray_std_max": round(float(std.max()), 5),
+          "fraction_std_below_0.01": round(float((std < 0.01).mean()), 4),
+          "fraction_std_below_0.05": round(float((std < 0.05).mean()), 4),
+          "fraction_always_miss": round(float((scans >= 1.0).all(axis=0).mean()), 4)}
+
+
 def feature_activity(run, env, params, key, num_envs: int, num_steps: int) -> dict:
-  """{"lidar" (absent for a blind policy), "proprio": {"active_fraction",
-  "mean", "std"}: one value per encoder feature} over ``num_steps`` x
-  ``num_envs`` observations of a training-style rollout (module doc)."""
+  """{"scan" (``scan_variation`` of the raw scans; absent for a blind
+  policy's env without one), "lidar" (absent for a blind policy),
+  "proprio": {"active_fraction", "mean", "std"}: one value per encoder
+  feature} over ``num_steps`` x ``num_envs`` observations of a
+  training-style rollout (module doc)."""
   import jax.numpy as jnp
   import numpy as np
   from brax.training.acme import running_statistics
   from mjx_loco import networks, rollout
   res = rollout.rollout(env, run.policy, params, key, num_envs, num_steps, record=("obs",))
   obs = {k: jnp.asarray(v.reshape((-1,) + v.shape[2:])) for k, v in res.record["obs"].items()}
+  out = {}
+  if networks.LIDAR_KEY in obs:
+    out["scan"] = scan_variation(np.asarray(obs[networks.LIDAR_KEY], np.float64))
   normalizer, policy_params = params
   obs.update(running_statistics.normalize(networks.normalized_subset(obs, run.cfg.net),
                                           normalizer))
   lidar_feat, proprio_feat = networks.branch_features(run.cfg.net, env.observation_size,
                                                       policy_params, obs)
-  out = {}
   for name, feat in (("lidar", lidar_feat), ("proprio", proprio_feat)):
     if feat is not None:
       f = np.asarray(feat, np.float64)

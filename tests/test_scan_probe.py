@@ -140,6 +140,10 @@ def test_feature_activity_finds_a_dead_lidar_encoder(use_lidar, dead, monkeypatc
   norm = networks.init_normalizer(OBS)
   got = scan_probe.feature_activity(run, env, (norm, policy_params), None, 5, 6)
   assert got["samples"] == 30
+  std = np.asarray(obs["lidar"]).std(0)          # the raw scan's spread, ray by ray
+  assert got["scan"]["rays"] == OBS["lidar"][0]
+  assert got["scan"]["ray_std_median"] == pytest.approx(np.median(std), abs=1e-5)
+  assert got["scan"]["ray_std_max"] == pytest.approx(std.max(), abs=1e-5)
   lidar, proprio = networks.branch_features(cfg, OBS, policy_params, obs)
   np.testing.assert_allclose(got["proprio"]["std"], np.asarray(proprio).std(0), atol=1e-4)
   if not use_lidar:
@@ -148,6 +152,18 @@ def test_feature_activity_finds_a_dead_lidar_encoder(use_lidar, dead, monkeypatc
   active = np.asarray(got["lidar"]["active_fraction"])
   np.testing.assert_allclose(active, (np.asarray(lidar) > 0).mean(0), atol=1e-4)
   assert (active == 0).all() == dead and (np.asarray(got["lidar"]["std"]) == 0).all() == dead
+
+
+def test_scan_variation_counts_quiet_and_missing_rays():
+  scans = np.ones((100, 4))
+  scans[:, 0] = np.linspace(0.0, 1.0, 100)          # a wide ray
+  scans[:, 1] = 0.2 + 0.005 * (np.arange(100) % 2)  # std 0.0025: a ground ray's jitter
+  scans[::2, 2] = 0.8                               # std 0.1: hits something half the time
+  got = scan_probe.scan_variation(scans)
+  assert got["rays"] == 4 and got["fraction_always_miss"] == 0.25
+  assert got["fraction_std_below_0.01"] == 0.5 and got["fraction_std_below_0.05"] == 0.5
+  assert got["ray_std_max"] == pytest.approx(scans[:, 0].std(), abs=1e-5)
+  assert got["ray_std_median"] == pytest.approx(np.median(scans.std(0)), abs=1e-5)
 
 
 @pytest.mark.parametrize("argv, text", [
