@@ -83,8 +83,8 @@ class NetworkConfig:
   # The scan through the running normaliser (module doc); off: the paper's
   # [0, 1] ranges as they are. lidar_std_floor is in units of max_range:
   # 0.05 is 0.5 m at 10 m, 25 times the sensor's 2 cm range noise, so a
-  # ray that nearly always misses and once hits a pillar 7 m away reads
-  # 14 std, not thousands.
+  # ray that nearly always misses and once hits a pillar 3 m away reads
+  # -14 std ((0.3 - 1) / 0.05), not thousands.
   normalize_lidar: bool = False
   lidar_std_floor: float = 0.05
 
