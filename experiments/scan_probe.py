@@ -223,17 +223,19 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
             "stamp": stamp}
 
   def after_mode(rows):
+    if args.out:   # first: a report line that fails cannot lose what was measured
+      tables.write_report(args.out, report_of(rows))
     if "features" in rows:
       for name, f in rows["features"].items():
-        if name != "samples":
+        if name in ("lidar", "proprio"):
           print(f"{name} features: active {f['active_fraction']} std {f['std']}", flush=True)
+        elif name == "scan":
+          print("scan ray std: " + ", ".join(f"{k} {v}" for k, v in f.items()), flush=True)
     else:
       mode = [m for m in rows if m != "delta"][-1]
       print(f"{mode} ({rows[mode]['wall_s']:.1f} s): " + ", ".join(
         f"{fam} tcr {r['tcr_mean']:.3f} success {r['success_mean']:.2f} fall {r['fall_rate']:.2f}"
           f" (n {r['n']})" for fam, r in rows[mode]["table"].items()), flush=True)
-    if args.out:
-      tables.write_report(args.out, report_of(rows))
 
   rows = probe(args.run_dir, families, args.envs_per_family, modes, args.max_steps,
                args.physics, after_mode, args.feature_envs, args.feature_steps)

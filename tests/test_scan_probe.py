@@ -3,6 +3,7 @@ a family's block, leave a blind policy's actions alone and move a LiDAR
 policy's; the probe hands each mode's policy to the evaluation and reports
 its difference from 'own'; bad flags fail before anything loads."""
 
+import json
 import types
 
 import jax
@@ -179,3 +180,31 @@ def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
   with pytest.raises(ValueError, match="invalid") as e:
     scan_probe.main(argv)
   assert text in str(e.value)
+
+
+def test_the_cli_reports_and_writes_features_with_the_scan_variation(tmp_path, monkeypatch,
+                                                                    capsys):
+  # probe() is faked (no env): main's per-mode report must print and write
+  # the features block, whose "scan" entry has no per-feature lists (it once
+  # crashed main after the last mode, before the features were written).
+  table = {"flat": {"n": 2, "tcr_mean": 0.5, "success_mean": 0.0, "fall_rate": 0.0}}
+  feats = {"scan": scan_probe.scan_variation(np.random.default_rng(0).random((10, 4))),
+           "lidar": {"active_fraction": [1.0], "mean": [0.1], "std": [0.2]},
+           "proprio": {"active_fraction": [1.0], "mean": [0.3], "std": [0.4]}, "samples": 10}
+
+  def fake_probe(run_dir, families, envs_per_family, modes, max_steps, physics, on_mode,
+                 feature_envs, feature_steps):
+    rows = {"own": {"table": table, "wall_s": 1.0}}
+    on_mode(rows)
+    rows["features"] = feats
+    on_mode(rows)
+    return rows
+
+  monkeypatch.setattr(scan_probe, "probe", fake_probe)
+  out = tmp_path / "p.json"
+  scan_probe.main([str(tmp_path), "--families", "flat", "--modes", "own", "--out", str(out)])
+  printed = capsys.readouterr().out
+  assert "scan ray std: rays 4" in printed and "lidar features: active [1.0]" in printed
+  written = json.loads(out.read_text())
+  assert written["rows"]["features"]["scan"]["rays"] == 4
+  assert written["rows"]["own"]["table"]["flat"]["tcr_mean"] == 0.5
