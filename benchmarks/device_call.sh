@@ -42,9 +42,11 @@
 # wheels removed) and .peers/ (a copy of ../shared/tools/peers/); carry both.
 # The device tool carries at most 64 MiB (tree + carried paths): since 50876e6
 # the tree and the whole .whl/ pass it. The training and evaluation phases
-# need only mujoco, mujoco_mjx, brax and the small wheels; move the
-# playground, pyopengl and trimesh wheels (the peers' phases: bench, ppo)
-# out of .whl/ for those calls.
+# need only mujoco, mujoco_mjx, brax, trimesh (mujoco.mjx imports it: on
+# 2026-12-21 a train call without it failed at `import trimesh` in
+# mujoco/mjx/_src/mesh.py) and the small wheels; move the playground and
+# pyopengl wheels (the peers' phases: bench, ppo) out of .whl/ for those
+# calls.
 # MJX_LOCO_REV: the committed revision the tree is (the device copy has no .git).
 # The persistent compile cache lives in .jax_cache_gpu: on a warm machine a
 # later call finds it there (and the checkpoints in runs/).
