@@ -22,10 +22,14 @@ networks apply it to that subset.
 scan through the running normaliser too, each ray with its own mean and a
 std held at ``lidar_std_floor`` or above, so near-constant rays are not
 blown up. Why: under Adam a branch learns at a speed set by its inputs'
-scale, and a ground-hitting ray varies by ~0.01 of the range (10 cm in
-10 m) against the standardised proprioception's 1 (the CPU obstacle
-runs' LiDAR features were 6 and 15 times less variable than the
-proprioception's: experiments/results/linear_features_obstacles_cpu_2026-12-21).
+scale, and the raw scan varies little against the standardised
+proprioception's 1: along the CPU obstacle runs' rollouts the median ray's
+std was 0.002-0.027 of the range and 30-50% of the rays always missed
+(experiments/scan_probe.py's "scan" block;
+experiments/results/normalize_lidar_obstacles_cpu_2026-12-21). There the
+LiDAR features, 6 and 15 times less variable than the proprioception's
+without it (linear_features_obstacles_cpu_2026-12-21), varied about as
+much with it, and the policies came to depend on their scan.
 """
 
 from __future__ import annotations

@@ -755,9 +755,11 @@ def main(argv=None):
                  help="put the LiDAR scan through the running observation normaliser, each "
                       "ray with its own mean and std (the std held at 0.05 of the range or "
                       "above); default: the scan enters as ranges in [0, 1], bypassing the "
-                      "normaliser (the paper's input). Why: a ground ray varies by ~0.01 "
-                      "against the normalised proprioception's 1, and under Adam a branch "
-                      "learns at its inputs' scale. Not with --variant blind")
+                      "normaliser (the paper's input). Why: the median ray's std was "
+                      "0.002-0.027 of the range in the CPU obstacle runs, against the "
+                      "normalised proprioception's 1, and under Adam a branch learns at its "
+                      "inputs' scale (experiments/results/"
+                      "normalize_lidar_obstacles_cpu_2026-12-21). Not with --variant blind")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
