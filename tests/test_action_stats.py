@@ -75,6 +75,9 @@ def test_measure_runs_the_mean_and_the_sampled_policy(fake_run, tmp_path):
                            "--out", str(tmp_path / "a.json")])
   assert seen == [True, False]                  # mean first, then sampled
   assert got["mean"]["frequency"]["mean"] == pytest.approx(3.0, abs=1e-3)
+  shifted = action_stats.decoded_stats(PC, np.full((1, OFFSET.size), 0.3), OFFSET)
+  for name in list(pmtg.TG_PARAM_NAMES) + ["steer"]:     # the sampled actions, decoded
+    assert got["sampled"][name]["mean"] == pytest.approx(shifted[name]["mean"], abs=1e-4)
   assert got["sampled"]["frequency"]["mean"] != pytest.approx(3.0, abs=1e-2)
   assert got["mean"]["samples"] == 6 and got["open_loop"]["frequency"] == 3.0
   written = json.loads((tmp_path / "a.json").read_text())

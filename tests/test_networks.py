@@ -159,6 +159,8 @@ def test_normalize_lidar_standardises_each_ray_with_a_std_floor():
   # rays 0..n/2-1 vary (std 0.3 of the range), the rest read a constant 1.0
   wide = 0.5 + 0.3 * jax.random.normal(jax.random.PRNGKey(10), (512, n // 2))
   obs["lidar"] = jnp.concatenate([wide, jnp.ones((512, n - n // 2))], axis=1)
+  # and one proprioception entry nearly constant: its std must stay below the floor
+  obs["proprio"] = obs["proprio"].at[:, 0].set(0.5 + 1e-3 * obs["proprio"][:, 1])
   norm = networks.update_normalizer(norm, obs, cfg)
   std = np.asarray(norm.std["lidar"])
   np.testing.assert_allclose(std[:n // 2], 0.3, rtol=0.15)
@@ -168,6 +170,7 @@ def test_normalize_lidar_standardises_each_ray_with_a_std_floor():
   plain = running_statistics.update(networks.init_normalizer(OBS, cfg),
                                     networks.normalized_subset(obs, cfg))
   np.testing.assert_array_equal(np.asarray(norm.std["proprio"]), np.asarray(plain.std["proprio"]))
+  assert float(norm.std["proprio"][0]) < 1e-3                     # no floor outside the scan
   # the networks apply it: the policy sees the standardised scan
   nets = networks.make_ppo_networks(OBS, ACTION, running_statistics.normalize, cfg)
   params = nets.policy_network.init(jax.random.PRNGKey(11))

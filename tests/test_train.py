@@ -319,6 +319,17 @@ def test_random_initial_phase_reaches_the_env_and_the_recipe(main_configs):
   assert "random_initial_phase" not in dict(seen[1].recipe)
 
 
+def _assert_net_flag_keeps_every_variant(flag: dict, **net_change):
+  """make_config(**flag) changes only ``net_change`` in the networks' config,
+  and leaves every variant's own env change in place."""
+  for variant, families in (("sequential", None), ("single_family", ("holes",)),
+                            ("curriculum", None), ("reactive", None)):
+    plain = train.make_config("cpu", variant, families=families)
+    cfg = train.make_config("cpu", variant, families=families, **flag)
+    assert cfg.env == plain.env, variant
+    assert cfg.net == dataclasses.replace(plain.net, **net_change) != plain.net, variant
+
+
 def test_linear_features_reach_both_networks_and_the_recipe(main_configs):
   from mjx_loco import checkpoint
   base = train.make_config("cpu")
@@ -335,12 +346,7 @@ def test_linear_features_reach_both_networks_and_the_recipe(main_configs):
         cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
   # the flag leaves every variant's own change in place (it once cut the
   # variant chain: sequential, single_family and curriculum were dropped)
-  for variant, families in (("sequential", None), ("single_family", ("holes",)),
-                            ("curriculum", None), ("reactive", None)):
-    plain = train.make_config("cpu", variant, families=families)
-    cfg = train.make_config("cpu", variant, families=families, linear_features=True)
-    assert cfg.env == plain.env and not cfg.net.encoder_activate_final, variant
-    assert dataclasses.replace(cfg.net, encoder_activate_final=True) == plain.net, variant
+  _assert_net_flag_keeps_every_variant({"linear_features": True}, encoder_activate_final=False)
   with pytest.raises(ValueError, match="families=None is invalid for variant='single_family'"):
     train.make_config("cpu", "single_family", linear_features=True)
   with pytest.raises(ValueError, match="linear_features='yes' is invalid"):
@@ -364,11 +370,7 @@ def test_normalize_lidar_reaches_the_networks_and_the_recipe_only_when_given(mai
   again = train.make_config(**{k: v for k, v in recipe})
   assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
       cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
-  for variant, families in (("sequential", None), ("single_family", ("holes",)),
-                            ("curriculum", None), ("reactive", None)):
-    plain = train.make_config("cpu", variant, families=families)
-    cfg = train.make_config("cpu", variant, families=families, normalize_lidar=True)
-    assert cfg.env == plain.env and cfg.net.normalize_lidar, variant
+  _assert_net_flag_keeps_every_variant({"normalize_lidar": True}, normalize_lidar=True)
   with pytest.raises(ValueError, match="normalize_lidar=True is invalid for variant='blind'"):
     train.make_config("cpu", "blind", normalize_lidar=True)
   assert not train.make_config("cpu", "blind", normalize_lidar=False).net.normalize_lidar
