@@ -88,6 +88,12 @@ def summarize(lines: Sequence[dict], window: int = 30) -> dict:
 # ppo.gradient_metrics and the value loss, per iteration (means over its
 # minibatches): in a span, their mean over its iterations.
 OPTIMISER_KEYS = ("grad_norm", "grad_norm_policy", "grad_norm_value", "grad_clipped", "v_loss")
+# The policy's std (Brax's loss metrics) and ppo.action_statistics (PMTG
+# runs: pmtg.action_summary of the mean and the sampled actions), per
+# iteration; binned as OPTIMISER_KEYS.
+ACTION_KEYS = ("policy_dist_mean_std", "tg_intensity", "tg_intensity_sampled", "tg_walking_height",
+               "tg_walking_height_sampled", "residual_abs", "residual_abs_sampled",
+               "steer_abs", "steer_abs_sampled")
 
 
 def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
@@ -98,7 +104,8 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
   in are left out. The median steps/s leaves out each call's compiling
   first iteration, as ``summarize`` does (None in a span that holds
   nothing else). Where the lines have them, the span's mean of
-  ``OPTIMISER_KEYS`` too, and the episode-weighted task difficulty."""
+  ``OPTIMISER_KEYS`` and ``ACTION_KEYS`` too, and the episode-weighted
+  task difficulty."""
   if not (isinstance(bin_steps, int) and bin_steps >= 1):
     raise ValueError(f"bin_steps={bin_steps!r} is invalid: accepted range is [1, inf)")
   firsts = {id(c[0]) for c in split_calls(lines)}
@@ -116,7 +123,7 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
     row.update({k2: _weighted(part, f"episode/{k2}") for k2 in ("tcr", "fall", "success")})
     if any(l.get("episode/difficulty") is not None for l in part):  # the curriculum's climb
       row["difficulty"] = _weighted(part, "episode/difficulty")
-    for k2 in OPTIMISER_KEYS:  # runs before the gradient metrics existed lack them
+    for k2 in OPTIMISER_KEYS + ACTION_KEYS:  # runs before these metrics existed lack them
       vals = [l[k2] for l in part if l.get(k2) is not None]
       if vals:
         row[k2] = round(statistics.fmean(vals), 4)

@@ -435,6 +435,30 @@ def decode_tg_params(config: PMTGConfig, action: jax.Array) -> TGParams:
                     for i, name in enumerate(TG_PARAM_NAMES)), steer=steer)
 
 
+def action_summary(config: PMTGConfig, action: jax.Array) -> dict:
+  """Batch means of what PMTG actions (..., action_size, env side: the
+  policy's action plus the env's offset) ask for: ``tg_intensity``,
+  ``tg_walking_height`` and ``residual_abs`` (mean |residual|, rad), plus
+  ``steer_abs`` (mean |steer|) with steering. Jit-compatible: the training
+  loop logs it each iteration for the policy's mean and sampled actions.
+
+  Why these: a policy can drop the TG's gait (intensity towards 0) and walk
+  on residuals, or stand and let its exploration noise move it; the GPU
+  runs of 2026-12-20/21 did both (experiments/action_stats.py), and only the
+  end of training was seen."""
+  if config.action_mode != "pmtg":
+    raise ValueError(f"action_mode={config.action_mode!r} is invalid for action_summary: "
+                     "accepted is 'pmtg' (a reactive action has no TG to decode)")
+  tg = decode_tg_params(config, action)
+  res = squash(config, action[..., NUM_TG_PARAMS:NUM_TG_PARAMS + robot.NUM_JOINTS])
+  out = {"tg_intensity": jnp.mean(tg.intensity),
+         "tg_walking_height": jnp.mean(tg.walking_height),
+         "residual_abs": jnp.mean(jnp.abs(res)) * config.residual_scale}
+  if num_steer_entries(config):
+    out["steer_abs"] = jnp.mean(jnp.abs(tg.steer))
+  return out
+
+
 def encode_tg_params(config: PMTGConfig, params: TGParams) -> jax.Array:
   """The inverse of decode_tg_params: pre-squash action entries (..., 4).
 

@@ -127,12 +127,19 @@ class Trainer:
   (observation mirror, action mirror) of the task's left-right symmetry
   (``symmetry.observation_mirror(env)``, ``functools.partial(
   symmetry.mirror_action, pmtg_config)``), needed by ``cfg.symmetry_cost > 0``.
+  ``action_metrics``: a jittable map from a batch of the policy's actions
+  to a dict of scalar means (e.g. ``pmtg.action_summary`` of the env-side
+  action); given, each iteration logs it for the policy's mean actions and,
+  with ``_sampled`` appended to each name, for the actions the unroll took
+  (``action_statistics``). (The policy's std is in Brax's loss metrics
+  already: ``policy_dist_mean_std``.)
   """
 
   def __init__(self, env, cfg: PPOConfig, net_cfg: networks.NetworkConfig,
                observation_size: Mapping[str, tuple], action_size: int,
                extra_fields: Tuple[str, ...] = ("truncation",),
-               mirror: Optional[Tuple[Callable, Callable]] = None):
+               mirror: Optional[Tuple[Callable, Callable]] = None,
+               action_metrics: Optional[Callable[[jax.Array], Mapping[str, jax.Array]]] = None):
     compat.install()
     if cfg.symmetry_cost > 0 and mirror is None:
       raise ValueError(f"symmetry_cost={cfg.symmetry_cost!r} is invalid without a mirror: "
@@ -153,6 +160,7 @@ class Trainer:
                        f"{cfg.num_envs // all_devices} environments per device")
     self.observation_size = observation_size
     self.extra_fields = tuple(extra_fields)
+    self.action_metrics = action_metrics
     self.network = networks.make_ppo_networks(observation_size, action_size,
                                               running_statistics.normalize, net_cfg)
     self.make_policy = ppo_networks.make_inference_fn(self.network)
@@ -291,6 +299,12 @@ class Trainer:
     data = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), data)
     normalizer = networks.update_normalizer(state.normalizer, data.observation, self.net_cfg,
                                             pmap_axis_name=AXIS)
+    # on a slice of the batch, with the parameters and normaliser that acted
+    action_stats = {}
+    if self.action_metrics is not None:
+      first = jax.tree_util.tree_map(lambda x: x[:ACTION_STATS_ENVS], data)
+      action_stats = action_statistics(self.network, state.normalizer, state.params.policy,
+                                       first.observation, first.action, self.action_metrics)
 
     def minibatch(carry, batch):
       opt_state, params, k = carry
@@ -315,6 +329,7 @@ class Trainer:
         length=cfg.num_updates_per_batch)
     metrics = jax.tree_util.tree_map(jnp.mean, metrics)
     metrics["reward_mean"] = jax.lax.pmean(jnp.mean(data.reward), AXIS)
+    metrics.update(action_stats)
     metrics.update(episode_summary(data.extras["state_extras"]))
     new_state = TrainingState(params=params, normalizer=normalizer, optimizer_state=opt_state,
                               env_steps=state.env_steps + cfg.steps_per_iteration, key=key)
@@ -332,6 +347,28 @@ def gradient_metrics(grads, max_grad_norm: float) -> dict:
   norm = jnp.hypot(policy, value)  # the two networks are the whole tree
   return {"grad_norm": norm, "grad_norm_policy": policy, "grad_norm_value": value,
           "grad_clipped": (norm > max_grad_norm).astype(jnp.float32)}
+
+
+# Environments per device whose unroll steps feed ``action_statistics`` (all
+# of them below this): at 4096 envs x 20 steps, 256 x 20 samples estimate
+# the batch means well, for 1/16 of a policy forward pass over the batch.
+ACTION_STATS_ENVS = 256
+
+
+def action_statistics(network: ppo_networks.PPONetworks, normalizer_params, policy_params,
+                      observation, action, action_metrics) -> dict:
+  """What the policy did in an unroll, averaged over the batch (and devices):
+  ``action_metrics`` (Trainer doc) of the policy's mean actions (the
+  deterministic policy's) and, as ``<name>_sampled``, of ``action``, the
+  actions the unroll sampled. Why: a policy can learn to walk on its noise,
+  so that its sampled actions progress and its mean ones do not (the GPU
+  run of 2026-12-21 at dd4bf13); the two sets side by side show it while it
+  happens. Call inside the pmapped iteration (the means are pmean-ed)."""
+  dist = network.parametric_action_distribution
+  logits = network.policy_network.apply(normalizer_params, policy_params, observation)
+  out = dict(action_metrics(dist.mode(logits)))
+  out.update({f"{k}_sampled": v for k, v in action_metrics(action).items()})
+  return {k: jax.lax.pmean(v, AXIS) for k, v in out.items()}
 
 
 def mirror_means(policy_network, normalizer_params, policy_params, obs, mirror_obs, mirror_act):

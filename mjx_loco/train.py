@@ -23,7 +23,9 @@ Variants (the paper's ablations; any preset): full, reactive (no PMTG),
 blind (no LiDAR input), sequential (one family at a time), single_family
 (``--families`` names it), curriculum (legged_gym-style difficulty levels).
 
-Outputs in ``--out``: ``metrics.jsonl`` (one line per iteration),
+Outputs in ``--out``: ``metrics.jsonl`` (one line per iteration: losses,
+gradient norms, the training episodes' tcr, falls and successes, the
+policy's std and what its mean and sampled actions ask the TG for),
 TensorBoard events, ``curve.png`` (training curve), ``checkpoints/`` (orbax,
 full state without terrains, which regenerate from task keys; ``--resume
 DIR`` continues a killed run to the same total steps), ``policy/`` (the
@@ -49,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_loco import checkpoint, compat, jax_cache, networks, ppo, robot, symmetry, terrain
+from mjx_loco import checkpoint, compat, jax_cache, networks, pmtg, ppo, robot, symmetry, terrain
 from mjx_loco import env as nav_env
 from mjx_loco.config_numbers import store_python_numbers
 
@@ -343,9 +345,14 @@ class Run:
     if cfg.ppo.symmetry_cost > 0:
       mirror = (symmetry.observation_mirror(self.env),
                 functools.partial(symmetry.mirror_action, cfg.env.pmtg))
+    action_metrics = None
+    if cfg.env.pmtg.action_mode == "pmtg":  # what the actions ask the TG for, logged
+      action_metrics = functools.partial(_env_action_summary, cfg.env.pmtg,
+                                         np.asarray(self.env.action_offset))
     self.trainer = ppo.Trainer(
         self.train_env, cfg.ppo, cfg.net, self.env.observation_size, self.env.action_size,
-        extra_fields=("truncation", "episode_done", "episode_metrics"), mirror=mirror)
+        extra_fields=("truncation", "episode_done", "episode_metrics"), mirror=mirror,
+        action_metrics=action_metrics)
 
     from mjx_loco import rollout
     # one policy object per run: the rollout API caches its compilations by it
@@ -361,6 +368,12 @@ class Run:
     if physics == self.cfg.env.physics:
       return self.env
     return nav_env.NavEnv(dataclasses.replace(self.cfg.env, physics=physics))
+
+
+def _env_action_summary(pmtg_config, action_offset, action):
+  """``pmtg.action_summary`` of the action the env receives (the policy's
+  action plus the env's offset, as ``env.NavEnv.step`` adds it)."""
+  return pmtg.action_summary(pmtg_config, action + action_offset)
 
 
 _RUNS: dict = {}
@@ -467,12 +480,30 @@ def plot_curve(lines, path):
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
   steps = [l["env_steps"] for l in lines]
-  fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+
+  def points(key):
+    return [(s, l.get(key)) for s, l in zip(steps, lines) if l.get(key) is not None]
+
+  fig, axes = plt.subplots(1, 4, figsize=(17, 3.6))
   for ax, key, title in zip(axes, ("reward_mean", "episode/tcr", "episode/success"),
                             ("reward per step (m/s towards target)", "episode tcr", "success rate")):
-    pts = [(s, l.get(key)) for s, l in zip(steps, lines) if l.get(key) is not None]
+    pts = points(key)
     if pts:
       ax.plot(*zip(*pts), lw=1.5)
+  # What the actions ask for (ppo.action_statistics): a policy that drops
+  # the TG's gait or walks on its noise shows it here, not in the tcr.
+  ax = axes[3]
+  for key, label, style in (("tg_intensity", "TG intensity, mean action", "-"),
+                            ("tg_intensity_sampled", "TG intensity, sampled", "--"),
+                            ("residual_abs", "mean |residual| (rad), mean action", "-."),
+                            ("policy_dist_mean_std", "policy std (before tanh)", ":")):
+    pts = points(key)
+    if pts:
+      ax.plot(*zip(*pts), style, lw=1.5, label=label)
+  if ax.lines:
+    ax.legend(fontsize=7)
+  for ax, title in zip(axes, ("reward per step (m/s towards target)", "episode tcr",
+                              "success rate", "actions")):
     ax.set_title(title)
     ax.set_xlabel("env steps")
     ax.grid(alpha=0.3)
@@ -787,7 +818,11 @@ def main(argv=None):
                  help="weight of the mirror symmetry loss, >= 0: the policy's mean action in "
                       "the left-right mirrored state is pulled towards the mirror of its mean "
                       "action (Yu et al. 2018; mjx_loco/symmetry.py). Default 0 (off: PPO's "
-                      "loss alone)")
+                      "loss alone). At 1 with --steering 0.5 it helped on the CPU preset "
+                      "(experiments/results/steer_symmetry_cpu_60deg_2026-12-21), but on the "
+                      "GPU preset the policy then stood still acting its mean (tcr 0.053 on "
+                      "1008 episodes, against 0.332 without it: experiments/results/"
+                      "gpu_recipe_2026-12-21_dd4bf13, gpu_recipe_nosym_2026-12-21_a684242)")
   p.add_argument("--reward-scaling", type=float, default=None,
                  help="factor on every reward inside PPO's loss (Brax's reward_scaling), > 0: "
                       "the value targets shrink with it, the advantages are normalised "

@@ -1,6 +1,7 @@
 """PMTG trajectory generator, policy interface and the open-loop MJX walk."""
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -578,3 +579,20 @@ def test_zero_intensity_tg_stands_still(open_loop_rollouts):
   assert np.abs(pos[settle:, :2] - pos[settle, :2]).max() < 0.005
   assert np.ptp(pos[settle:, 2]) < 0.002
   assert np.ptp(r["targets"][1], axis=0).max() < 1e-5
+
+
+def test_action_summary_reads_back_the_encoded_gait():
+  cfg = pmtg.PMTGConfig(steering=0.5)
+  params = pmtg.make_tg_params(cfg, frequency=3.0, intensity=0.3, walking_height=0.32,
+                               swing_stance_ratio=3.0)
+  residuals = jnp.asarray([0.1, -0.2] * 6)
+  base = pmtg.tg_action(cfg, params._replace(steer=-0.5), residuals)
+  batch = jnp.stack([base, pmtg.tg_action(cfg, params._replace(intensity=0.1, steer=0.5))])
+  out = {k: float(v) for k, v in jax.jit(functools.partial(pmtg.action_summary, cfg))(batch).items()}
+  assert out["tg_intensity"] == pytest.approx(0.2, abs=1e-4)  # (0.3 + 0.1) / 2
+  assert out["tg_walking_height"] == pytest.approx(0.32, abs=1e-4)
+  assert out["residual_abs"] == pytest.approx(0.15 / 2, abs=1e-4)  # second row: none
+  assert out["steer_abs"] == pytest.approx(0.5, abs=1e-4)
+  assert "steer_abs" not in pmtg.action_summary(pmtg.PMTGConfig(), base[:-1])
+  with pytest.raises(ValueError, match="action_mode='reactive'"):
+    pmtg.action_summary(pmtg.PMTGConfig(action_mode="reactive"), base[:12])

@@ -60,6 +60,37 @@ def test_training_improves_the_toy_return(trainer):
     assert 0.0 <= m["grad_clipped"] <= 1.0
 
 
+def test_action_statistics_report_the_mean_and_the_sampled_actions(trainer):
+  state, env_state = trainer.init(seed=0)
+  first = jax.tree_util.tree_map(lambda x: x[0], state)
+  obs = jax.tree_util.tree_map(lambda x: x[0], env_state.obs)  # device 0's envs
+  sampled = jax.numpy.full((obs["proprio"].shape[0], 2), 0.25)
+
+  def summary(action):
+    return {"x": jax.numpy.mean(action[..., 0])}
+
+  stats = jax.pmap(lambda o, a: ppo.action_statistics(
+      trainer.network, first.normalizer, first.params.policy, o, a, summary),
+      axis_name=ppo.AXIS)(jax.tree_util.tree_map(lambda x: x[None], obs), sampled[None])
+  stats = {k: float(v[0]) for k, v in stats.items()}
+  assert sorted(stats) == ["x", "x_sampled"]
+  logits = trainer.network.policy_network.apply(first.normalizer, first.params.policy, obs)
+  loc = np.split(np.asarray(logits), 2, axis=-1)[0]
+  # Brax's NormalTanhDistribution: its mode is tanh(loc)
+  assert stats["x"] == pytest.approx(float(np.mean(np.tanh(loc[:, 0]))), rel=1e-5, abs=1e-7)
+  assert abs(stats["x"]) > 1e-3  # the toy's head is not scaled down: a real mean, not 0
+  assert stats["x_sampled"] == pytest.approx(0.25)
+
+
+def test_an_iteration_without_action_metrics_logs_none_and_brax_logs_the_std(trainer):
+  state, env_state = trainer.init(seed=0)
+  _, _, m = trainer.iteration(state, env_state)
+  assert not any(k.endswith("_sampled") for k in m)
+  # the policy's std, which the action statistics leave to Brax's loss
+  assert float(np.asarray(m["policy_dist_mean_std"])[0]) == pytest.approx(
+      NET.init_noise_std + 0.001, rel=0.1)
+
+
 def test_gradient_metrics_split_the_norm_and_flag_the_clip():
   from brax.training.agents.ppo import losses as ppo_losses
   grads = ppo_losses.PPONetworkParams(policy={"w": np.array([3.0, 0.0])},

@@ -106,6 +106,13 @@ def test_bins_give_the_rates_per_span_of_env_steps():
   gbins = run_summary.by_env_steps(graded, 250)
   assert [b["grad_norm"] for b in gbins] == [3.0, 9.0, 1.0]
   assert [b["grad_clipped"] for b in gbins] == [0.5, 1.0, 0.5] and "grad_norm_value" not in gbins[0]
+  # the action statistics and the policy's std, likewise
+  acted = [dict(l, tg_intensity=i, policy_dist_mean_std=0.1 * k)
+           for k, (l, i) in enumerate(zip(lines, (0.3, 0.1, 0.2, 0.05)), start=1)]
+  abins = run_summary.by_env_steps(acted, 250)
+  assert [b["tg_intensity"] for b in abins] == [0.2, 0.2, 0.05]
+  assert [b["policy_dist_mean_std"] for b in abins] == [0.15, 0.3, 0.4]
+  assert "tg_intensity_sampled" not in abins[0] and "tg_intensity" not in bins[0]
   # the episodes' difficulty (a curriculum's level), episode-weighted, where logged
   assert "difficulty" not in bins[1]
   leveled = [dict(l, **{"episode/difficulty": d}) for l, d in zip(lines, (None, 0.0, 0.4, 1.0))]

@@ -47,6 +47,25 @@ def test_tiny_run_writes_metrics_curve_and_checkpoints(full_run):
   assert any(f.startswith("events") for f in os.listdir(os.path.join(out, "tensorboard")))
 
 
+def test_metrics_log_what_the_actions_ask_the_tg_for(full_run):
+  out, _ = full_run
+  lines = [json.loads(l) for l in open(os.path.join(out, "metrics.jsonl"))]
+  first = lines[0]
+  # the initial policy outputs ~0 (head scaled by 0.01) with the CPU noise:
+  # its mean action is the open-loop trot (the env's action offset)
+  assert first["policy_dist_mean_std"] == pytest.approx(train.CPU_NOISE_STD + 0.001, rel=0.05)
+  assert first["tg_intensity"] == pytest.approx(0.3, abs=0.01)
+  assert first["tg_walking_height"] == pytest.approx(0.32, abs=0.01)
+  assert 0.0 <= first["residual_abs"] < 0.01
+  # sampled, the residuals carry the noise: ~ E|N(0, 0.05)| x 0.35 rad
+  assert 0.005 < first["residual_abs_sampled"] < 0.03
+  assert first["tg_intensity_sampled"] == pytest.approx(0.3, abs=0.02)
+  for l in lines:
+    assert all(np.isfinite(l[k]) for k in ("tg_intensity", "tg_walking_height_sampled",
+                                           "residual_abs_sampled"))
+  assert "steer_abs" not in first  # the paper's TG: no steer entry
+
+
 def test_killed_and_resumed_run_matches_uninterrupted(full_run, tmp_path):
   _, full = full_run
   out = str(tmp_path / "killed")
