@@ -36,6 +36,8 @@
 #                                   # (train --random-initial-phase), in runs/g10[...]_p
 #   NORMALIZE_LIDAR=1 bash benchmarks/device_call.sh train  # the scan through the running
 #                                   # normaliser (train --normalize-lidar), in runs/g10[...]_n
+#   MAX_STD=0.1 bash benchmarks/device_call.sh train  # the policy's std bounded (train
+#                                   # --max-noise-std), in runs/g10[...]_x0.1
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -146,6 +148,12 @@ case "${NORMALIZE_LIDAR:-}" in
      train_flags+=(--normalize-lidar); rundir="${rundir}_n" ;;
   *) echo "NORMALIZE_LIDAR=$NORMALIZE_LIDAR: accepted 1 (or unset)" >&2; exit 2 ;;
 esac
+# MAX_STD: an upper bound on the policy's std (train --max-noise-std), in
+# runs/g10[...]_x$MAX_STD.
+if [ -n "${MAX_STD:-}" ]; then
+  train_flags+=(--max-noise-std "$MAX_STD")
+  rundir="${rundir}_x$MAX_STD"
+fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then

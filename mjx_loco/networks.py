@@ -35,6 +35,7 @@ much with it, and the policies came to depend on their scan.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Mapping, Optional, Sequence
 
 import jax
@@ -52,6 +53,8 @@ PROPRIO_KEY = "proprio"
 TARGET_KEY = "target"
 PRIVILEGED_KEY = "privileged"
 NORMALIZED_KEYS = (PROPRIO_KEY, TARGET_KEY, PRIVILEGED_KEY)
+# The floor NormalTanhDistribution adds to softplus(raw scale) (Brax's default).
+MIN_STD = 0.001
 
 
 def _sizes(name, value):
@@ -91,6 +94,15 @@ class NetworkConfig:
   # -14 std ((0.3 - 1) / 0.05), not thousands.
   normalize_lidar: bool = False
   lidar_std_floor: float = 0.05
+  # Upper bound on the policy's std before tanh; None: Brax's unbounded
+  # softplus. Why: on the GPU preset PPO widened its noise from 0.10 to
+  # 0.43-0.44 in 10 minutes (two runs, experiments/results/
+  # gpu_recipe_nosym_2026-12-21_a684242), and its sampled actions came to
+  # walk where its mean ones (the evaluated policy) do not. Bounded, the
+  # mean action must do the walking. Applied to the raw scale before
+  # Brax's softplus (monotone, so min there is min on the std); at the
+  # bound the scale's gradient is 0, as with any clip.
+  max_noise_std: Optional[float] = None
 
   def __post_init__(self):
     store_python_numbers(self)
@@ -110,6 +122,12 @@ class NetworkConfig:
       raise ValueError(f"lidar_std_floor={self.lidar_std_floor!r} is invalid: accepted range "
                        "is (0, 1] (units of the LiDAR's max range)")
     object.__setattr__(self, "lidar_std_floor", float(self.lidar_std_floor))
+    if self.max_noise_std is not None:
+      if not (isinstance(self.max_noise_std, (int, float)) and not isinstance(
+          self.max_noise_std, bool) and MIN_STD < self.max_noise_std < math.inf):
+        raise ValueError(f"max_noise_std={self.max_noise_std!r} is invalid: accepted is None or "
+                         f"a number in ({MIN_STD}, inf) (Brax's std floor is {MIN_STD})")
+      object.__setattr__(self, "max_noise_std", float(self.max_noise_std))
     if self.normalize_lidar and not self.use_lidar:
       raise ValueError("normalize_lidar=True is invalid with use_lidar=False: accepted is "
                        "False for the blind variant (it has no scan to normalise)")
@@ -178,6 +196,11 @@ def _preprocess(obs, processor_params, preprocess_observations_fn, config):
   return obs
 
 
+def _inverse_softplus(y: float) -> float:
+  """x with softplus(x) = y > 0 (in float32, as the initial shift always was)."""
+  return float(jnp.log(jnp.expm1(jnp.asarray(y))))
+
+
 def _scale_last_layer(params, scale):
   """``params`` with the head's last Dense kernel and bias multiplied by ``scale``."""
   head = params["params"]["head"]
@@ -209,7 +232,7 @@ def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
   for key in (PROPRIO_KEY, TARGET_KEY) + ((LIDAR_KEY,) if config.use_lidar else ()):
     if key not in observation_size:
       raise ValueError(f"observation_size lacks {key!r}: it has {sorted(observation_size)}")
-  dist = distribution.NormalTanhDistribution(event_size=action_size)
+  dist = distribution.NormalTanhDistribution(event_size=action_size, min_std=MIN_STD)
   policy = VisualLocomotionNet(output_size=dist.param_size, encoder_sizes=config.encoder_sizes,
                                head_sizes=config.policy_sizes, use_lidar=config.use_lidar,
                                encoder_activate_final=config.encoder_activate_final)
@@ -218,12 +241,17 @@ def make_ppo_networks(observation_size: Mapping[str, tuple], action_size: int,
                               use_privileged=config.critic_privileged,
                               encoder_activate_final=config.encoder_activate_final)
   # Initial exploration noise: NormalTanhDistribution's scale is
-  # softplus(raw) + 0.001; shift the raw scale so softplus gives init_noise_std.
-  shift = float(jnp.log(jnp.expm1(jnp.asarray(config.init_noise_std))))
+  # softplus(raw) + MIN_STD; shift the raw scale so softplus gives init_noise_std.
+  shift = _inverse_softplus(config.init_noise_std)
+  raw_cap = (None if config.max_noise_std is None
+             else _inverse_softplus(config.max_noise_std - MIN_STD))
 
   def policy_params_transform(out):
     loc, raw_scale = jnp.split(out, 2, axis=-1)
-    return jnp.concatenate([loc, raw_scale + shift], axis=-1)
+    raw_scale = raw_scale + shift
+    if raw_cap is not None:
+      raw_scale = jnp.minimum(raw_scale, raw_cap)
+    return jnp.concatenate([loc, raw_scale], axis=-1)
 
   return ppo_networks.PPONetworks(
       policy_network=_feedforward(policy, observation_size, preprocess_observations_fn, config,

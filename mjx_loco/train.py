@@ -118,7 +118,8 @@ _LATER_FIELDS = ("eval_physics",)
 # Nested fields added later, left out at their default value (as above).
 _LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0),
                           (("net", "encoder_activate_final"), True),
-                          (("net", "normalize_lidar"), False), (("net", "lidar_std_floor"), 0.05))
+                          (("net", "normalize_lidar"), False), (("net", "lidar_std_floor"), 0.05),
+                          (("net", "max_noise_std"), None))
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -179,7 +180,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 steering: Optional[float] = None, max_bearing_deg: Optional[float] = None,
                 random_initial_phase: Optional[bool] = None,
                 linear_features: Optional[bool] = None,
-                normalize_lidar: Optional[bool] = None, **ppo_overrides) -> TrainConfig:
+                normalize_lidar: Optional[bool] = None, max_noise_std: Optional[float] = None,
+                **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -200,7 +202,9 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   ``normalize_lidar``: None or False (the scan bypasses the running
   normaliser, as the issue asks) or True (each ray standardised by the
   running normaliser, std floored: ``networks.NetworkConfig.normalize_lidar``);
-  not for the blind variant."""
+  not for the blind variant.
+  ``max_noise_std``: None (the policy's std unbounded, as Brax's) or an
+  upper bound on it (``networks.NetworkConfig.max_noise_std``)."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -221,6 +225,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["linear_features"] = linear_features
   if normalize_lidar is not None:
     recipe["normalize_lidar"] = normalize_lidar
+  if max_noise_std is not None:
+    recipe["max_noise_std"] = max_noise_std
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -286,6 +292,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
       raise ValueError(f"normalize_lidar=True is invalid for variant={variant!r}: accepted is "
                        "False or None (the blind variant has no scan)")
     net_cfg = dataclasses.replace(net_cfg, normalize_lidar=normalize_lidar)
+  if max_noise_std is not None:  # NetworkConfig checks the range, by name
+    net_cfg = dataclasses.replace(net_cfg, max_noise_std=max_noise_std)
   if steering is not None:
     if variant == "reactive" and steering:
       raise ValueError(f"steering={steering!r} is invalid for variant='reactive': accepted "
@@ -791,6 +799,13 @@ def main(argv=None):
                       "normalised proprioception's 1, and under Adam a branch learns at its "
                       "inputs' scale (experiments/results/"
                       "normalize_lidar_obstacles_cpu_2026-12-21). Not with --variant blind")
+  p.add_argument("--max-noise-std", type=float, default=None, metavar="STD",
+                 help="upper bound on the policy's exploration std (before tanh), > 0.001; "
+                      "default: none (Brax's learnt std, unbounded). Why: on the GPU preset "
+                      "PPO widened its std from 0.10 to 0.43 in 10 minutes and its sampled "
+                      "actions came to walk where its mean ones, which the evaluation runs, "
+                      "do not (experiments/results/gpu_recipe_nosym_2026-12-21_a684242). "
+                      "Not yet measured on a GPU")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
@@ -869,7 +884,7 @@ def main(argv=None):
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
                     args.max_bearing, args.random_initial_phase, args.linear_features,
-                    args.normalize_lidar, **overrides)
+                    args.normalize_lidar, args.max_noise_std, **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

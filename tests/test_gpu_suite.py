@@ -373,6 +373,10 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
                     ({"NORMALIZE_LIDAR": "1", "VARIANT": "blind"}, "NORMALIZE_LIDAR=1")):
     bad, logged = _dry_run("train", tmp_path / "n_bad", **env)
     assert bad.returncode == 2 and name in bad.stderr and not logged
+  _, logged = _dry_run("resume_eval", tmp_path / "x_eval", STEERING="0.5", RANDOM_PHASE="1",
+                       MAX_STD="0.1", NO_BASELINE="1")
+  assert logged[0][logged[0].index("--max-noise-std") + 1] == "0.1"
+  assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5_p_x0.1" == logged[1][4]
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 

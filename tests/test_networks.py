@@ -110,6 +110,37 @@ def test_initial_policy_is_near_zero_with_uniform_std():
     networks.NetworkConfig(policy_head_init_scale=0.0)
 
 
+def test_max_noise_std_bounds_the_std_everywhere_and_leaves_the_mean():
+  # unscaled head (policy_head_init_scale 1): raw scales spread widely over
+  # inputs, so some states ask for far more than the bound
+  wide = dict(init_noise_std=0.3, policy_head_init_scale=1.0)
+  free = networks.make_ppo_networks(OBS, ACTION, config=networks.NetworkConfig(**wide))
+  capped = networks.make_ppo_networks(
+      OBS, ACTION, config=networks.NetworkConfig(max_noise_std=0.3, **wide))
+  params = free.policy_network.init(jax.random.PRNGKey(0))  # the same parameters for both
+  obs = _obs(jax.random.PRNGKey(1), batch=64)
+  out_free = free.policy_network.apply(None, params, obs)
+  out_cap = capped.policy_network.apply(None, params, obs)
+  dist = free.parametric_action_distribution
+  std_free = np.asarray(dist.create_dist(out_free).scale)
+  std_cap = np.asarray(capped.parametric_action_distribution.create_dist(out_cap).scale)
+  assert std_free.max() > 0.35 and std_free.min() < 0.28  # both sides of the bound occur
+  assert std_cap.max() <= 0.3 + 1e-6
+  np.testing.assert_allclose(std_cap, np.minimum(std_free, 0.3), rtol=1e-5, atol=1e-6)
+  np.testing.assert_array_equal(np.asarray(out_cap[:, :ACTION]), np.asarray(out_free[:, :ACTION]))
+  # an initial std above the bound starts at the bound
+  low = networks.make_ppo_networks(
+      OBS, ACTION, config=networks.NetworkConfig(init_noise_std=0.3, max_noise_std=0.05))
+  p_low = low.policy_network.init(jax.random.PRNGKey(0))
+  out_low = low.policy_network.apply(None, p_low, obs)
+  np.testing.assert_allclose(np.asarray(low.parametric_action_distribution.create_dist(
+      out_low).scale), 0.05, atol=1e-5)
+  assert networks.NetworkConfig(max_noise_std=np.float32(0.5)).max_noise_std == 0.5
+  for bad in (0.001, -0.1, float("inf"), float("nan"), "0.1", True):
+    with pytest.raises(ValueError, match="max_noise_std=.* is invalid"):
+      networks.NetworkConfig(max_noise_std=bad)
+
+
 @pytest.mark.parametrize("activate_final", [True, False])
 def test_linear_features_can_go_negative_and_relu_features_cannot(activate_final):
   # The paper's encoders end in ReLU: features >= 0, and a unit whose

@@ -91,6 +91,26 @@ def test_an_iteration_without_action_metrics_logs_none_and_brax_logs_the_std(tra
       NET.init_noise_std + 0.001, rel=0.1)
 
 
+def test_max_noise_std_holds_the_std_through_training():
+  # a strong entropy bonus pushes the std up; the bound holds it (Brax's
+  # loss reports the batch's largest std each minibatch)
+  cfg = dataclasses.replace(CFG, entropy_cost=0.3)
+  env = PointNav()
+
+  def train(max_noise_std):
+    net = dataclasses.replace(NET, init_noise_std=0.2, max_noise_std=max_noise_std)
+    t = ppo.Trainer(brax_wrappers.wrap(env, episode_length=30, action_repeat=1), cfg, net,
+                    env.observation_size, env.action_size, extra_fields=("truncation",))
+    state, env_state = t.init(seed=0)
+    return _run(t, state, env_state, 12)[2]
+
+  free, capped = train(None), train(0.3)
+  assert free[-1]["policy_dist_max_std"] > 0.35  # unbounded, the bonus widens it past 0.3
+  assert 0.15 < capped[0]["policy_dist_mean_std"] < 0.3
+  assert all(m["policy_dist_max_std"] <= 0.3 + 1e-5 for m in capped)
+  assert capped[-1]["policy_dist_max_std"] > 0.3 - 1e-3  # pushed up against the bound
+
+
 def test_gradient_metrics_split_the_norm_and_flag_the_clip():
   from brax.training.agents.ppo import losses as ppo_losses
   grads = ppo_losses.PPONetworkParams(policy={"w": np.array([3.0, 0.0])},

@@ -401,6 +401,28 @@ def test_normalize_lidar_reaches_the_networks_and_the_recipe_only_when_given(mai
   assert seen[0].net.normalize_lidar and not seen[1].net.normalize_lidar
 
 
+def test_max_noise_std_reaches_the_networks_and_the_recipe_only_when_given(main_configs):
+  from mjx_loco import checkpoint
+  base = train.make_config("cpu")
+  assert base.net.max_noise_std is None and "max_noise_std" not in dict(base.recipe)
+  assert "max_noise_std" not in base.to_json()["net"]  # older runs keep their fingerprint
+  cfg = train.make_config("gpu", max_noise_std=0.1)
+  assert cfg.net.max_noise_std == 0.1 and ("max_noise_std", 0.1) in cfg.recipe
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json()) != checkpoint.config_fingerprint(train.make_config("gpu").to_json())
+  _assert_net_flag_keeps_every_variant({"max_noise_std": 0.2}, max_noise_std=0.2)
+  for bad in (0.001, 0.0, -1.0, float("inf"), float("nan")):
+    with pytest.raises(ValueError, match=r"max_noise_std=.* is invalid: accepted is None or a "
+                                         r"number in \(0.001, inf\)"):
+      train.make_config("cpu", max_noise_std=bad)
+  seen = main_configs
+  train.main(["--steps", "122880", "--max-noise-std", "0.08"])
+  train.main(["--steps", "122880"])
+  assert seen[0].net.max_noise_std == 0.08 and seen[1].net.max_noise_std is None
+
+
 @pytest.mark.parametrize("flag, field, value, default, bad", [
     ("--reward-scaling", "reward_scaling", 0.01, 1.0, ("0",)),
     ("--max-grad-norm", "max_grad_norm", 100.0, 1.0, ("0", "-1", "inf", "nan")),
