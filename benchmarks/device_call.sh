@@ -38,6 +38,8 @@
 #                                   # normaliser (train --normalize-lidar), in runs/g10[...]_n
 #   MAX_STD=0.1 bash benchmarks/device_call.sh train  # the policy's std bounded (train
 #                                   # --max-noise-std), in runs/g10[...]_x0.1
+#   LR_SCHEDULE=adaptive_kl bash benchmarks/device_call.sh train  # Brax's adaptive-KL
+#                                   # learning rate (train --lr-schedule), in runs/g10[...]_kl
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -154,6 +156,13 @@ if [ -n "${MAX_STD:-}" ]; then
   train_flags+=(--max-noise-std "$MAX_STD")
   rundir="${rundir}_x$MAX_STD"
 fi
+# LR_SCHEDULE=adaptive_kl: Brax's adaptive-KL learning rate (train
+# --lr-schedule adaptive_kl), in runs/g10[...]_kl.
+case "${LR_SCHEDULE:-}" in
+  ""|none) ;;
+  adaptive_kl) train_flags+=(--lr-schedule adaptive_kl); rundir="${rundir}_kl" ;;
+  *) echo "LR_SCHEDULE=$LR_SCHEDULE: accepted adaptive_kl or none (or unset)" >&2; exit 2 ;;
+esac
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then

@@ -85,9 +85,11 @@ def summarize(lines: Sequence[dict], window: int = 30) -> dict:
   return out
 
 
-# ppo.gradient_metrics and the value loss, per iteration (means over its
-# minibatches): in a span, their mean over its iterations.
-OPTIMISER_KEYS = ("grad_norm", "grad_norm_policy", "grad_norm_value", "grad_clipped", "v_loss")
+# ppo.gradient_metrics, the value loss, the KL from the acting policy and the
+# learning rate, per iteration (means over its minibatches): in a span, their
+# mean over its iterations, to 6 significant digits (a rate of 1e-5 too).
+OPTIMISER_KEYS = ("grad_norm", "grad_norm_policy", "grad_norm_value", "grad_clipped", "v_loss",
+                  "kl_mean", "learning_rate")
 # The policy's std (Brax's loss metrics) and ppo.action_statistics (PMTG
 # runs: pmtg.action_summary of the mean and the sampled actions), per
 # iteration; binned as OPTIMISER_KEYS.
@@ -126,7 +128,7 @@ def by_env_steps(lines: Sequence[dict], bin_steps: int) -> list:
     for k2 in OPTIMISER_KEYS + ACTION_KEYS:  # runs before these metrics existed lack them
       vals = [l[k2] for l in part if l.get(k2) is not None]
       if vals:
-        row[k2] = round(statistics.fmean(vals), 4)
+        row[k2] = float(f"{statistics.fmean(vals):.6g}")
     out.append(row)
   return out
 

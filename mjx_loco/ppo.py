@@ -39,11 +39,13 @@ from brax.training import types as brax_types
 from brax.training.acme import running_statistics
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import optimizer as ppo_optimizer
 
 from mjx_loco import compat, networks
 from mjx_loco.config_numbers import store_python_numbers
 
 AXIS = "devices"
+LR_SCHEDULES = ("none", "adaptive_kl")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +68,18 @@ class PPOConfig:
   # Weight of the mirror symmetry loss on the policy mean (``symmetry``
   # module; Yu et al. 2018). 0: off, PPO's loss alone (Brax's).
   symmetry_cost: float = 0.0
+  # Learning-rate schedule: "none" (constant ``learning_rate``) or
+  # "adaptive_kl" (Brax's ``ppo.optimizer.adaptive_kl_learning_rate``, the
+  # rsl_rl / legged_gym rule: each minibatch, the rate is divided by 1.5
+  # where the KL from the acting policy exceeds 2 x ``desired_kl`` and
+  # multiplied by 1.5 where it is under half of it, within [min, max]).
+  # Why: with a constant rate, CPU runs four times the preset's length peak
+  # and then collapse into falls, even on flat ground, as their KL per
+  # minibatch climbs from 0.03 to 0.05 (README: Results so far).
+  learning_rate_schedule: str = "none"
+  desired_kl: float = 0.01
+  min_learning_rate: float = 1e-5
+  max_learning_rate: float = 1e-2
 
   def __post_init__(self):
     # A sweep's numpy numbers are stored as Python ones and bools are refused
@@ -91,6 +105,18 @@ class PPOConfig:
       v = getattr(self, name)
       if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
         raise ValueError(f"{name}={v!r} is invalid: accepted range is [0, inf)")
+    if self.learning_rate_schedule not in LR_SCHEDULES:
+      raise ValueError(f"learning_rate_schedule={self.learning_rate_schedule!r} is invalid: "
+                       f"accepted values are {LR_SCHEDULES}")
+    for name in ("desired_kl", "min_learning_rate", "max_learning_rate"):
+      v = getattr(self, name)
+      if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        raise ValueError(f"{name}={v!r} is invalid: accepted range is (0, inf)")
+    if self.learning_rate_schedule == "adaptive_kl" and not (
+        self.min_learning_rate <= self.learning_rate <= self.max_learning_rate):
+      raise ValueError(f"learning_rate={self.learning_rate!r} is invalid with the adaptive "
+                       f"schedule's bounds: accepted range is [min_learning_rate="
+                       f"{self.min_learning_rate!r}, max_learning_rate={self.max_learning_rate!r}]")
 
   @property
   def steps_per_iteration(self) -> int:
@@ -116,7 +142,21 @@ def env_steps_of(state: TrainingState) -> int:
 
 
 def make_optimizer(cfg: PPOConfig):
-  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+  """Clip by global norm, then Adam; with the adaptive schedule Adam's rate
+  is a hyper-parameter in the optimiser state (checkpointed with it), as in
+  Brax's ``ppo.train``."""
+  if cfg.learning_rate_schedule == "adaptive_kl":
+    adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+  else:
+    adam = optax.adam(cfg.learning_rate)
+  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam)
+
+
+def learning_rate_of(cfg: PPOConfig, optimizer_state) -> float:
+  """The learning rate the next minibatch uses (of one, unreplicated, state)."""
+  if cfg.learning_rate_schedule == "adaptive_kl":
+    return float(np.asarray(optimizer_state[-1].hyperparams["learning_rate"]).reshape(-1)[0])
+  return cfg.learning_rate
 
 
 class Trainer:
@@ -310,6 +350,14 @@ class Trainer:
       opt_state, params, k = carry
       k, k_loss = jax.random.split(k)
       (_, metrics), grads = self._loss_and_grad(params, normalizer, batch, k_loss)
+      if cfg.learning_rate_schedule == "adaptive_kl":
+        kl = jax.lax.pmean(metrics["kl_mean"], AXIS)
+        opt_state, lr = ppo_optimizer.adaptive_kl_learning_rate(
+            opt_state, kl, cfg.desired_kl, min_learning_rate=cfg.min_learning_rate,
+            max_learning_rate=cfg.max_learning_rate)
+      else:
+        lr = jnp.asarray(cfg.learning_rate, jnp.float32)
+      metrics = dict(metrics, learning_rate=lr)
       updates, opt_state = self.optimizer.update(grads, opt_state, params)
       return (opt_state, optax.apply_updates(params, updates), k), dict(
           metrics, **gradient_metrics(grads, cfg.max_grad_norm))

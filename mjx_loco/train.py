@@ -119,7 +119,9 @@ _LATER_FIELDS = ("eval_physics",)
 _LATER_NESTED_DEFAULTS = ((("env", "pmtg", "steering"), 0.0), (("ppo", "symmetry_cost"), 0.0),
                           (("net", "encoder_activate_final"), True),
                           (("net", "normalize_lidar"), False), (("net", "lidar_std_floor"), 0.05),
-                          (("net", "max_noise_std"), None))
+                          (("net", "max_noise_std"), None),
+                          (("ppo", "learning_rate_schedule"), "none"), (("ppo", "desired_kl"), 0.01),
+                          (("ppo", "min_learning_rate"), 1e-5), (("ppo", "max_learning_rate"), 1e-2))
 
 
 # Exploration noise of the CPU preset (the Gaussian's initial std before
@@ -822,6 +824,18 @@ def main(argv=None):
   p.add_argument("--minibatches", type=int, default=None, help="minibatches per epoch")
   p.add_argument("--epochs", type=int, default=None, help="SGD passes over each batch")
   p.add_argument("--learning-rate", type=float, default=None, help="Adam learning rate")
+  p.add_argument("--lr-schedule", default=None, choices=ppo.LR_SCHEDULES,
+                 help="learning-rate schedule: none (default: --learning-rate throughout) or "
+                      "adaptive_kl (Brax's rsl_rl-style rule: each minibatch the rate is "
+                      "divided by 1.5 where the KL from the acting policy exceeds twice "
+                      "--desired-kl, multiplied by 1.5 where it is under half, within "
+                      "[1e-5, 1e-2]; the rate is checkpointed and logged as learning_rate). "
+                      "Why: with a constant rate, CPU runs four times the preset's length "
+                      "peaked and then fell into falls, on flat ground too, as their KL "
+                      "per minibatch rose from 0.03 to 0.05")
+  p.add_argument("--desired-kl", type=float, default=None,
+                 help="the adaptive_kl schedule's target KL per minibatch, > 0 (default 0.01, "
+                      "rsl_rl's and Brax's)")
   p.add_argument("--discount", type=float, default=None,
                  help="PPO's discount per 100 Hz policy step, in (0, 1] (default 0.99: a "
                       "1 s horizon; a half turn towards a target behind takes longer)")
@@ -874,6 +888,8 @@ def main(argv=None):
                                  ("num_minibatches", args.minibatches),
                                  ("num_updates_per_batch", args.epochs),
                                  ("learning_rate", args.learning_rate),
+                                 ("learning_rate_schedule", args.lr_schedule),
+                                 ("desired_kl", args.desired_kl),
                                  ("discounting", args.discount),
                                  ("gae_lambda", args.gae_lambda),
                                  ("entropy_cost", args.entropy_cost),

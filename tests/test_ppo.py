@@ -229,7 +229,51 @@ def test_a_failed_background_compilation_falls_back_to_the_jitted_path(trainer, 
   assert fallback._compiling is None
 
 
+def test_adaptive_kl_schedule_moves_the_rate_with_the_kl_and_keeps_it_in_the_state(tmp_path):
+  env = PointNav()
+
+  def run(desired_kl, n=3, min_learning_rate=1e-7):
+    cfg = dataclasses.replace(CFG, learning_rate_schedule="adaptive_kl", desired_kl=desired_kl,
+                              min_learning_rate=min_learning_rate, max_learning_rate=1e-2)
+    t = ppo.Trainer(brax_wrappers.wrap(env, episode_length=30, action_repeat=1), cfg, NET,
+                    env.observation_size, env.action_size, extra_fields=("truncation",))
+    state, env_state = t.init(seed=0)
+    state, _, metrics = _run(t, state, env_state, n)
+    return cfg, state, metrics
+
+  # 4 minibatch updates per iteration (2 minibatches x 2 epochs), each /1.5
+  # while the KL exceeds twice a tiny target; the logged rate is the one
+  # each minibatch used (means over the iteration's minibatches)
+  cfg, state, m = run(1e-9)
+  expected = [np.mean([1e-3 / 1.5 ** k for k in range(4 * i + 1, 4 * i + 5)]) for i in range(3)]
+  np.testing.assert_allclose([x["learning_rate"] for x in m], expected, rtol=1e-4)
+  rate = ppo.learning_rate_of(cfg, jax.tree_util.tree_map(lambda x: x[0], state).optimizer_state)
+  assert rate == pytest.approx(1e-3 / 1.5 ** 12, rel=1e-4)
+  # the rate lives in the optimiser state, so a checkpoint carries it
+  path = str(tmp_path / "ckpt")
+  checkpoint.save(path, 3, {"train": state}, {"iteration": 3})
+  restored, _ = checkpoint.load(path, {"train": state})
+  assert ppo.learning_rate_of(cfg, jax.tree_util.tree_map(
+      lambda x: np.asarray(x)[0], restored["train"]).optimizer_state) == pytest.approx(rate)
+  # a KL far under half the target raises it; the bounds hold it
+  _, _, m = run(10.0, n=2)
+  assert m[1]["learning_rate"] > m[0]["learning_rate"] > 1e-3
+  cfg, state, _ = run(1e-9, min_learning_rate=2e-4)
+  assert ppo.learning_rate_of(cfg, jax.tree_util.tree_map(
+      lambda x: x[0], state).optimizer_state) == pytest.approx(2e-4, rel=1e-5)
+  # the constant schedule logs its rate too, and keeps Adam's plain state
+  assert ppo.learning_rate_of(CFG, None) == CFG.learning_rate
+
+
 def test_bad_settings_raise_before_compiling():
+  with pytest.raises(ValueError, match="learning_rate_schedule='cosine' is invalid"):
+    ppo.PPOConfig(learning_rate_schedule="cosine")
+  for name in ("desired_kl", "min_learning_rate", "max_learning_rate"):
+    with pytest.raises(ValueError, match=rf"{name}=0 is invalid: accepted range is \(0, inf\)"):
+      ppo.PPOConfig(**{name: 0})
+  with pytest.raises(ValueError, match="learning_rate=0.1 is invalid with the adaptive"):
+    ppo.PPOConfig(learning_rate=0.1, learning_rate_schedule="adaptive_kl")
+  assert ppo.PPOConfig(learning_rate=0.1).learning_rate == 0.1  # no bounds without it
   with pytest.raises(ValueError, match="num_minibatches"):
     ppo.PPOConfig(num_envs=6, num_minibatches=4)
   with pytest.raises(ValueError, match="num_envs"):

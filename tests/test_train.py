@@ -423,6 +423,28 @@ def test_max_noise_std_reaches_the_networks_and_the_recipe_only_when_given(main_
   assert seen[0].net.max_noise_std == 0.08 and seen[1].net.max_noise_std is None
 
 
+def test_lr_schedule_flags_reach_ppo_and_the_recipe_only_when_given(main_configs):
+  from mjx_loco import checkpoint
+  base = train.make_config("cpu")
+  assert base.ppo.learning_rate_schedule == "none"
+  assert not {"learning_rate_schedule", "desired_kl"} & set(base.to_json()["ppo"])  # old runs
+  train.main(["--steps", "122880", "--lr-schedule", "adaptive_kl", "--desired-kl", "0.02"])
+  train.main(["--steps", "122880"])
+  cfg = main_configs[0]
+  assert cfg.ppo.learning_rate_schedule == "adaptive_kl" and cfg.ppo.desired_kl == 0.02
+  assert ("learning_rate_schedule", "adaptive_kl") in cfg.recipe
+  assert main_configs[1].ppo.learning_rate_schedule == "none"
+  assert "learning_rate_schedule" not in dict(main_configs[1].recipe)
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
+  with pytest.raises(ValueError, match=r"desired_kl=0.0 is invalid"):
+    train.main(["--steps", "122880", "--lr-schedule", "adaptive_kl", "--desired-kl", "0"])
+  with pytest.raises(SystemExit):  # argparse's choices
+    train.main(["--steps", "122880", "--lr-schedule", "cosine"])
+
+
 @pytest.mark.parametrize("flag, field, value, default, bad", [
     ("--reward-scaling", "reward_scaling", 0.01, 1.0, ("0",)),
     ("--max-grad-norm", "max_grad_norm", 100.0, 1.0, ("0", "-1", "inf", "nan")),
