@@ -38,6 +38,8 @@
 #                                   # normaliser (train --normalize-lidar), in runs/g10[...]_n
 #   MAX_STD=0.1 bash benchmarks/device_call.sh train  # the policy's std bounded (train
 #                                   # --max-noise-std), in runs/g10[...]_x0.1
+#   ENTROPY_COST=0 bash benchmarks/device_call.sh train  # no entropy bonus (train
+#                                   # --entropy-cost), in runs/g10[...]_e0
 #   LR_SCHEDULE=adaptive_kl bash benchmarks/device_call.sh train  # Brax's adaptive-KL
 #                                   # learning rate (train --lr-schedule), in runs/g10[...]_kl
 #
@@ -155,6 +157,12 @@ esac
 if [ -n "${MAX_STD:-}" ]; then
   train_flags+=(--max-noise-std "$MAX_STD")
   rundir="${rundir}_x$MAX_STD"
+fi
+# ENTROPY_COST: the entropy bonus's weight (train --entropy-cost), in
+# runs/g10[...]_e$ENTROPY_COST.
+if [ -n "${ENTROPY_COST:-}" ]; then
+  train_flags+=(--entropy-cost "$ENTROPY_COST")
+  rundir="${rundir}_e$ENTROPY_COST"
 fi
 # LR_SCHEDULE=adaptive_kl: Brax's adaptive-KL learning rate (train
 # --lr-schedule adaptive_kl), in runs/g10[...]_kl.

@@ -377,9 +377,11 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
                        MAX_STD="0.1", NO_BASELINE="1")
   assert logged[0][logged[0].index("--max-noise-std") + 1] == "0.1"
   assert logged[0][logged[0].index("--resume") + 1] == "runs/g10_s0.5_p_x0.1" == logged[1][4]
-  _, logged = _dry_run("train", tmp_path / "kl_train", STEERING="0.5", LR_SCHEDULE="adaptive_kl")
+  _, logged = _dry_run("train", tmp_path / "kl_train", STEERING="0.5", ENTROPY_COST="0",
+                       LR_SCHEDULE="adaptive_kl")
   assert logged[0][logged[0].index("--lr-schedule") + 1] == "adaptive_kl"
-  assert logged[0][logged[0].index("--out") + 1] == "runs/g10_s0.5_kl"
+  assert logged[0][logged[0].index("--entropy-cost") + 1] == "0"
+  assert logged[0][logged[0].index("--out") + 1] == "runs/g10_s0.5_e0_kl"
   bad, logged = _dry_run("train", tmp_path / "kl_bad", LR_SCHEDULE="cosine")
   assert bad.returncode == 2 and "LR_SCHEDULE=cosine" in bad.stderr and not logged
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
