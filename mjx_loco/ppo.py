@@ -73,9 +73,11 @@ class PPOConfig:
   # rsl_rl / legged_gym rule: each minibatch, the rate is divided by 1.5
   # where the KL from the acting policy exceeds 2 x ``desired_kl`` and
   # multiplied by 1.5 where it is under half of it, within [min, max]).
-  # Why: with a constant rate, CPU runs four times the preset's length peak
-  # and then collapse into falls, even on flat ground, as their KL per
-  # minibatch climbs from 0.03 to 0.05 (README: Results so far).
+  # Why: with a constant rate, a CPU run four times the preset's length
+  # peaked and then fell into falls, on flat ground too, as its KL per
+  # minibatch climbed from 0.03 to 0.05, and its trot faded (intensity 0.31
+  # -> 0.20). Adaptive KL kept the trot (0.33-0.36) but not the balance: one
+  # seed each (experiments/results/long_cpu_runs_2026-12-21).
   learning_rate_schedule: str = "none"
   desired_kl: float = 0.01
   min_learning_rate: float = 1e-5
