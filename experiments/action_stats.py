@@ -68,28 +68,11 @@ def measure(run_dir: str, num_envs: int, num_steps: int, physics: Optional[str] 
   key = jax.random.PRNGKey(run.cfg.seed + 1)
   out = {"open_loop": {k: float(v) for k, v in pmtg.OPEN_LOOP_PARAMS.items()}}
   for mode in modes:
-    deterministic = mode == "mean"
-    policy = _policy(run.policy, deterministic)
-    res = rollout.rollout(env, policy, params, key, num_envs, num_steps, record=("action",))
+    res = rollout.rollout(env, run.policy, params, key, num_envs, num_steps, record=("action",),
+                          deterministic=mode == "mean")
     out[mode] = decoded_stats(pc, res.record["action"], env.action_offset)
     out[mode]["samples"] = int(num_envs * num_steps)
   return out
-
-
-_POLICIES: dict = {}
-
-
-def _policy(policy, deterministic: bool):
-  """``policy`` acting its mean or sampling, as a plain (params, obs, key)
-  policy (one object per case, so a rollout compiles once for it)."""
-  key = (policy, deterministic)
-  if key not in _POLICIES:
-    from mjx_loco import rollout
-
-    def acting(params, obs, k):
-      return rollout.act(policy, params, obs, k, deterministic)
-    _POLICIES[key] = acting
-  return _POLICIES[key]
 
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:

@@ -166,7 +166,7 @@ def _check_record(record) -> tuple:
 
 
 def _make_rollout(env: NavEnv, policy: Policy, num_envs: int, num_steps: int, record: tuple,
-                  episode_length: Optional[int]):
+                  episode_length: Optional[int], deterministic: Optional[bool]):
   wrapped = wrap_for_training(env, episode_length)
 
   def run(params, key):
@@ -175,7 +175,7 @@ def _make_rollout(env: NavEnv, policy: Policy, num_envs: int, num_steps: int, re
     state = wrapped.reset(jax.random.split(k_reset, num_envs))
 
     def body(state, k):
-      action = act(policy, params, state.obs, k, None)
+      action = act(policy, params, state.obs, k, deterministic)
       nstate = wrapped.step(state, action)
       out = dict(done=nstate.done, episode_metrics=nstate.info["episode_metrics"],
                  record=_records(env, state, action, nstate, record))
@@ -188,19 +188,26 @@ def _make_rollout(env: NavEnv, policy: Policy, num_envs: int, num_steps: int, re
 
 
 def rollout(env: NavEnv, policy: Policy, params, key: jax.Array, num_envs: int, num_steps: int,
-            record: Sequence[str] = (), episode_length: Optional[int] = None) -> RolloutResult:
+            record: Sequence[str] = (), episode_length: Optional[int] = None,
+            deterministic: Optional[bool] = None) -> RolloutResult:
   """``num_steps`` policy steps of ``num_envs`` environments with fresh-task
-  auto-reset (module doc). ``episode_length`` caps episodes (as in training)."""
+  auto-reset (module doc). ``episode_length`` caps episodes (as in training).
+  ``deterministic``: None (the policy's own default: a Brax policy samples,
+  as in training) or passed to a policy that takes it (True: its mean)."""
   if not isinstance(env, NavEnv):
     raise ValueError(f"env={env!r} is invalid: accepted values are env.NavEnv instances")
   for name, v in (("num_envs", num_envs), ("num_steps", num_steps)):
     if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
       raise ValueError(f"{name}={v!r} is invalid: accepted range is integers in [1, inf)")
   record = _check_record(record)
-  cache_key = (env.config, policy, int(num_envs), int(num_steps), record, episode_length)
+  if deterministic is not None and not isinstance(deterministic, bool):
+    raise ValueError(f"deterministic={deterministic!r} is invalid: accepted values are None, "
+                     "True or False")
+  cache_key = (env.config, policy, int(num_envs), int(num_steps), record, episode_length,
+               deterministic)
   if cache_key not in _ROLLOUT_CACHE:
     _ROLLOUT_CACHE[cache_key] = _make_rollout(env, policy, int(num_envs), int(num_steps), record,
-                                              episode_length)
+                                              episode_length, deterministic)
   final, out = _ROLLOUT_CACHE[cache_key](params, key)
   out = jax.device_get(out)
   return RolloutResult(done=np.asarray(out["done"]) > 0,

@@ -60,9 +60,9 @@ def fake_run(monkeypatch):
   monkeypatch.setattr(train, "load_policy", lambda run_dir: (run, None))
   monkeypatch.setattr(tables, "run_env_at", lambda run, physics: run.env)
 
-  def fake_rollout(env, pol, params, key, num_envs, num_steps, record):
-    assert record == ("action",)
-    a = np.asarray(pol(params, None, key))
+  def fake_rollout(env, pol, params, key, num_envs, num_steps, record, deterministic):
+    assert record == ("action",) and pol is policy  # the run's own policy object
+    a = np.asarray(pol(params, None, key, deterministic=deterministic))
     return types.SimpleNamespace(record={"action": np.broadcast_to(a, (num_steps,) + a.shape)})
 
   monkeypatch.setattr(rollout, "rollout", fake_rollout)

@@ -87,6 +87,27 @@ def test_rollout_rejects_bad_arguments(nav):
     R.rollout(nav, policy, params, jax.random.PRNGKey(0), 2, 3, record=("torques",))
   with pytest.raises(ValueError, match="num_steps=0"):
     R.rollout(nav, policy, params, jax.random.PRNGKey(0), 2, 0)
+  with pytest.raises(ValueError, match="deterministic='yes' is invalid"):
+    R.rollout(nav, policy, params, jax.random.PRNGKey(0), 2, 3, deterministic="yes")
+
+
+def noisy_stand(params, obs, key, deterministic=False):
+  """The stand-still action, plus noise unless deterministic (a policy with
+  the ``deterministic`` protocol, as ``brax_policy``'s)."""
+  batch = obs["proprio"].shape[0]
+  mean = jnp.broadcast_to(params, (batch,) + params.shape)
+  return mean if deterministic else mean + 0.01 * jax.random.normal(key, mean.shape)
+
+
+def test_rollout_passes_deterministic_to_the_policy(nav):
+  _, params = R.stand_still_policy(nav)
+  # 2 envs x 3 steps: a small compile of its own; acting its mean, every
+  # action the env received is the policy's mean
+  res = R.rollout(nav, noisy_stand, params, jax.random.PRNGKey(0), 2, 3, record=("action",),
+                  deterministic=True)
+  np.testing.assert_array_equal(res.record["action"],
+                                np.broadcast_to(np.asarray(params), (3, 2) + params.shape))
+  assert any(k[-1] is True and k[1] is noisy_stand for k in R._ROLLOUT_CACHE)
 
 
 @pytest.fixture(scope="module")
