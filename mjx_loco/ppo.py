@@ -76,8 +76,9 @@ class PPOConfig:
   # Why: with a constant rate, a CPU run four times the preset's length
   # peaked and then fell into falls, on flat ground too, as its KL per
   # minibatch climbed from 0.03 to 0.05, and its trot faded (intensity 0.31
-  # -> 0.20). Adaptive KL kept the trot (0.33-0.36) but not the balance: one
-  # seed each (experiments/results/long_cpu_runs_2026-12-21).
+  # -> 0.20). With adaptive KL two seeds ended at tcr 0.442 and 0.849
+  # against 0.694 and 0.742: no effect shown either way
+  # (experiments/results/long_cpu_runs_2026-12-21).
   learning_rate_schedule: str = "none"
   desired_kl: float = 0.01
   min_learning_rate: float = 1e-5

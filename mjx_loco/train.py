@@ -832,9 +832,10 @@ def main(argv=None):
                       "[1e-5, 1e-2]; the rate is checkpointed and logged as learning_rate). "
                       "Why: with a constant rate, a CPU run four times the preset's length "
                       "peaked and then fell into falls, on flat ground too, as its KL per "
-                      "minibatch rose from 0.03 to 0.05, and its trot faded; adaptive_kl "
-                      "kept the trot but not the balance (one seed each: experiments/"
-                      "results/long_cpu_runs_2026-12-21)")
+                      "minibatch rose from 0.03 to 0.05, and its trot faded; with "
+                      "adaptive_kl two seeds ended at tcr 0.442 and 0.849 against 0.694 "
+                      "and 0.742: no effect shown (experiments/results/"
+                      "long_cpu_runs_2026-12-21). Not yet measured on a GPU")
   p.add_argument("--desired-kl", type=float, default=None,
                  help="the adaptive_kl schedule's target KL per minibatch, > 0 (default 0.01, "
                       "rsl_rl's and Brax's)")
