@@ -35,7 +35,7 @@ def decoded_stats(pmtg_config, actions, action_offset) -> dict:
   env-side actions ``actions + action_offset`` (..., action_size)."""
   import jax.numpy as jnp
   import numpy as np
-  from mjx_loco import pmtg, robot
+  from mjx_loco import pmtg
   full = jnp.asarray(np.asarray(actions, np.float32) + np.asarray(action_offset, np.float32))
   full = full.reshape((-1, full.shape[-1]))
   tg = pmtg.decode_tg_params(pmtg_config, full)
@@ -46,10 +46,8 @@ def decoded_stats(pmtg_config, actions, action_offset) -> dict:
     out[name] = {"mean": round(float(v.mean()), 4), "std": round(float(v.std()), 4),
                  "p05": round(float(np.quantile(v, 0.05)), 4),
                  "p95": round(float(np.quantile(v, 0.95)), 4)}
-  lo = pmtg.NUM_TG_PARAMS
-  res = pmtg.squash(pmtg_config, full[:, lo:lo + robot.NUM_JOINTS])
-  out["residual_abs_mean_rad"] = round(
-      float(np.abs(np.asarray(res)).mean() * pmtg_config.residual_scale), 4)
+  res = pmtg.decode_residuals(pmtg_config, full)
+  out["residual_abs_mean_rad"] = round(float(np.abs(np.asarray(res)).mean()), 4)
   return out
 
 

@@ -435,6 +435,13 @@ def decode_tg_params(config: PMTGConfig, action: jax.Array) -> TGParams:
                     for i, name in enumerate(TG_PARAM_NAMES)), steer=steer)
 
 
+def decode_residuals(config: PMTGConfig, action: jax.Array) -> jax.Array:
+  """The residual joint offsets (..., 12) of a PMTG action, rad, within
+  +-residual_scale (joint order FR, FL, RR, RL x (abduction, hip, knee))."""
+  return config.residual_scale * squash(
+      config, action[..., NUM_TG_PARAMS:NUM_TG_PARAMS + robot.NUM_JOINTS])
+
+
 def action_summary(config: PMTGConfig, action: jax.Array) -> dict:
   """Batch means of what PMTG actions (..., action_size, env side: the
   policy's action plus the env's offset) ask for: ``tg_intensity``,
@@ -450,10 +457,9 @@ def action_summary(config: PMTGConfig, action: jax.Array) -> dict:
     raise ValueError(f"action_mode={config.action_mode!r} is invalid for action_summary: "
                      "accepted is 'pmtg' (a reactive action has no TG to decode)")
   tg = decode_tg_params(config, action)
-  res = squash(config, action[..., NUM_TG_PARAMS:NUM_TG_PARAMS + robot.NUM_JOINTS])
   out = {"tg_intensity": jnp.mean(tg.intensity),
          "tg_walking_height": jnp.mean(tg.walking_height),
-         "residual_abs": jnp.mean(jnp.abs(res)) * config.residual_scale}
+         "residual_abs": jnp.mean(jnp.abs(decode_residuals(config, action)))}
   if num_steer_entries(config):
     out["steer_abs"] = jnp.mean(jnp.abs(tg.steer))
   return out
@@ -515,9 +521,7 @@ def action_to_targets(config: PMTGConfig, action: jax.Array, tg_state: TGState,
     return robot.clip_targets(targets), tg_state, empty_obs
   params = decode_tg_params(config, action)
   tg_targets, new_state = tg_step(params, tg_state, dt, config)
-  residual = config.residual_scale * squash(
-      config, action[..., NUM_TG_PARAMS:NUM_TG_PARAMS + robot.NUM_JOINTS])
-  targets = robot.clip_targets(tg_targets + residual)
+  targets = robot.clip_targets(tg_targets + decode_residuals(config, action))
   return targets, new_state, tg_observation(new_state)
 
 

@@ -588,6 +588,7 @@ def test_action_summary_reads_back_the_encoded_gait():
   residuals = jnp.asarray([0.1, -0.2] * 6)
   base = pmtg.tg_action(cfg, params._replace(steer=-0.5), residuals)
   batch = jnp.stack([base, pmtg.tg_action(cfg, params._replace(intensity=0.1, steer=0.5))])
+  np.testing.assert_allclose(np.asarray(pmtg.decode_residuals(cfg, base)), residuals, atol=1e-5)
   out = {k: float(v) for k, v in jax.jit(functools.partial(pmtg.action_summary, cfg))(batch).items()}
   assert out["tg_intensity"] == pytest.approx(0.2, abs=1e-4)  # (0.3 + 0.1) / 2
   assert out["tg_walking_height"] == pytest.approx(0.32, abs=1e-4)

@@ -86,6 +86,8 @@ def test_an_iteration_without_action_metrics_logs_none_and_brax_logs_the_std(tra
   state, env_state = trainer.init(seed=0)
   _, _, m = trainer.iteration(state, env_state)
   assert not any(k.endswith("_sampled") for k in m)
+  # the constant schedule logs the rate it used
+  assert float(np.asarray(m["learning_rate"])[0]) == pytest.approx(CFG.learning_rate)
   # the policy's std, which the action statistics leave to Brax's loss
   assert float(np.asarray(m["policy_dist_mean_std"])[0]) == pytest.approx(
       NET.init_noise_std + 0.001, rel=0.1)
