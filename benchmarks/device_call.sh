@@ -52,7 +52,11 @@
 # 2026-12-21 a train call without it failed at `import trimesh` in
 # mujoco/mjx/_src/mesh.py) and the small wheels; move the playground and
 # pyopengl wheels (the peers' phases: bench, ppo) out of .whl/ for those
-# calls.
+# calls. On 2026-12-21 the tracked tree had grown to 32 MiB and those calls
+# were refused even so: replace the mujoco wheel with one without
+# mujoco/experimental/ (the Studio GUI, 15.8 MB that nothing here imports):
+#   python benchmarks/slim_wheel.py /tmp/whl_out/mujoco-3.17.0-*.whl .whl/<same name>
+# (the original moved to /tmp/whl_out first), and move glfw and mediapy out.
 # MJX_LOCO_REV: the committed revision the tree is (the device copy has no .git).
 # The persistent compile cache lives in .jax_cache_gpu: on a warm machine a
 # later call finds it there (and the checkpoints in runs/).
