@@ -807,7 +807,10 @@ def main(argv=None):
                       "PPO widened its std from 0.10 to 0.43 in 10 minutes and its sampled "
                       "actions came to walk where its mean ones, which the evaluation runs, "
                       "do not (experiments/results/gpu_recipe_nosym_2026-12-21_a684242). "
-                      "Not yet measured on a GPU")
+                      "At 0.1 (with --steering 0.5 --random-initial-phase, one H200 run) the "
+                      "std sat at the bound, the trot stayed and tcr rose from 0.332 to 0.421, "
+                      "with more falls (0.749 against 0.611; "
+                      "experiments/results/gpu_maxstd_2026-12-22_558b88c)")
   p.add_argument("--envs", type=int, default=None, help="parallel environments (all devices)")
   p.add_argument("--steps", type=int, default=None, help="total environment steps to train for")
   p.add_argument("--seed", type=int, default=0, help="seed of everything random")
