@@ -158,7 +158,10 @@ def make_optimizer(cfg: PPOConfig):
 def learning_rate_of(cfg: PPOConfig, optimizer_state) -> float:
   """The learning rate the next minibatch uses (of one, unreplicated, state)."""
   if cfg.learning_rate_schedule == "adaptive_kl":
-    return float(np.asarray(optimizer_state[-1].hyperparams["learning_rate"]).reshape(-1)[0])
+    # found by name wherever the chain holds the injected Adam (optax
+    # raises if no leaf, or several, is named so)
+    rate = optax.tree_utils.tree_get(optimizer_state, "learning_rate")
+    return float(np.asarray(rate).reshape(-1)[0])
   return cfg.learning_rate
 
 

@@ -8,6 +8,7 @@ import sys
 
 import jax
 import numpy as np
+import optax
 import pytest
 from brax.envs.wrappers import training as brax_wrappers
 
@@ -249,8 +250,11 @@ def test_adaptive_kl_schedule_moves_the_rate_with_the_kl_and_keeps_it_in_the_sta
   cfg, state, m = run(1e-9)
   expected = [np.mean([1e-3 / 1.5 ** k for k in range(4 * i + 1, 4 * i + 5)]) for i in range(3)]
   np.testing.assert_allclose([x["learning_rate"] for x in m], expected, rtol=1e-4)
-  rate = ppo.learning_rate_of(cfg, jax.tree_util.tree_map(lambda x: x[0], state).optimizer_state)
+  opt_state = jax.tree_util.tree_map(lambda x: x[0], state).optimizer_state
+  rate = ppo.learning_rate_of(cfg, opt_state)
   assert rate == pytest.approx(1e-3 / 1.5 ** 12, rel=1e-4)
+  # found by name, not by the injected Adam's place in the chain
+  assert ppo.learning_rate_of(cfg, (opt_state[::-1], optax.EmptyState())) == rate
   # the rate lives in the optimiser state, so a checkpoint carries it
   path = str(tmp_path / "ckpt")
   checkpoint.save(path, 3, {"train": state}, {"iteration": 3})
