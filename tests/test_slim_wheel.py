@@ -37,6 +37,19 @@ def test_slim_wheel_refuses_a_prefix_that_matches_nothing(tmp_path):
   src = _wheel(str(tmp_path / "pkg-1-py3-none-any.whl"))
   with pytest.raises(ValueError, match="no member"):
     slim_wheel.slim_wheel(src, str(tmp_path / "o.whl"), ("pkg/studio/",))
-  with pytest.raises(ValueError, match="ending in '/'"):
+  with pytest.raises(ValueError, match="none empty"):
+    slim_wheel.slim_wheel(src, str(tmp_path / "o.whl"), ("/",))
+  # without the '/' it names a member, and there is no member of that name
+  with pytest.raises(ValueError, match="no member"):
     slim_wheel.slim_wheel(src, str(tmp_path / "o.whl"), ("pkg/experimental",))
   assert slim_wheel.main([src, str(tmp_path / "o.whl"), "--drop", "nope/"]) == 2
+
+
+def test_slim_wheel_drops_a_single_member(tmp_path):
+  src = _wheel(str(tmp_path / "pkg-1-py3-none-any.whl"))
+  dst = str(tmp_path / "o.whl")
+  counts = slim_wheel.slim_wheel(src, dst, ("pkg/experimental/big.so",))
+  assert counts["dropped"] == 1
+  with zipfile.ZipFile(dst) as z:
+    assert "pkg/experimental/big.so" not in z.namelist()
+    assert "big.so" not in z.read("pkg-1.dist-info/RECORD").decode()
