@@ -42,6 +42,10 @@
 #                                   # --entropy-cost), in runs/g10[...]_e0
 #   LR_SCHEDULE=adaptive_kl bash benchmarks/device_call.sh train  # Brax's adaptive-KL
 #                                   # learning rate (train --lr-schedule), in runs/g10[...]_kl
+#   REWARD_WEIGHTS=orientation=1,action_rate=1e-4 bash benchmarks/device_call.sh train
+#                                   # reward weights over the shaped reward (train
+#                                   # --reward-weight, one per pair), in
+#                                   # runs/g10[...]_w<orientation1_action_rate1e-4>
 #
 # Needs: the wheels in .whl/ (../shared/tools/device-wheels.sh mujoco==3.17.0
 # mujoco-mjx==3.17.0 brax==0.14.2 playground==0.2.0, then the mujoco 4.x
@@ -179,6 +183,18 @@ case "${LR_SCHEDULE:-}" in
   adaptive_kl) train_flags+=(--lr-schedule adaptive_kl); rundir="${rundir}_kl" ;;
   *) echo "LR_SCHEDULE=$LR_SCHEDULE: accepted adaptive_kl or none (or unset)" >&2; exit 2 ;;
 esac
+# REWARD_WEIGHTS=NAME=VALUE[,NAME=VALUE...]: train --reward-weight for each
+# pair (train checks the names and values), in runs/g10[...]_w<pairs>.
+if [ -n "${REWARD_WEIGHTS:-}" ]; then
+  case "$REWARD_WEIGHTS" in
+    *[!A-Za-z0-9_.=,+-]*) echo "REWARD_WEIGHTS=$REWARD_WEIGHTS: accepted NAME=VALUE pairs," \
+                            "comma-separated (letters, digits, _ . + -)" >&2; exit 2 ;;
+  esac
+  IFS=, read -r -a weight_pairs <<< "$REWARD_WEIGHTS"
+  for pair in "${weight_pairs[@]}"; do train_flags+=(--reward-weight "$pair"); done
+  suffix="${REWARD_WEIGHTS//=/}"
+  rundir="${rundir}_w${suffix//,/_}"
+fi
 mkdir -p "$OUT" && date -u > "$OUT/status.txt"
 
 if [ "$phase" = bench ]; then

@@ -680,6 +680,26 @@ def _rpy(quat):
   return roll, pitch, yaw, up_z
 
 
+def reward_terms(w: RewardConfig, dt: float, prev_goal_dist, goal_dist, success, fall, quat,
+                 d_targets, ctrl, finite) -> dict:
+  """Each weighted reward term of a batch of steps (REWARD_TERMS; their sum
+  is the reward). ``quat``: the trunk's (w, x, y, z) per env; ``d_targets``:
+  this step's joint targets minus the last's (rad); ``ctrl``: the last
+  physics step's torques. A non-finite step (``finite`` False) gets 0 in
+  every term, so a blow-up never reaches the returns."""
+  roll, pitch, _, _ = jax.vmap(_rpy)(quat)
+  torque = ctrl / jnp.asarray(robot.TORQUE_LIMIT)
+  terms = {"progress": w.progress * (prev_goal_dist - goal_dist) / dt,
+           "success": w.success * success,
+           "fall": -w.fall * fall,
+           "alive": w.alive * jnp.ones_like(goal_dist),
+           "action_rate": -w.action_rate * jnp.mean(jnp.square(d_targets / dt), axis=-1),
+           "orientation": -w.orientation * (roll ** 2 + pitch ** 2),
+           "torque": -w.torque * jnp.mean(jnp.square(torque), axis=-1)}
+  return {k: jnp.where(finite, jnp.nan_to_num(v.astype(jnp.float32)), 0.0)
+          for k, v in terms.items()}
+
+
 def _expand(tree):
   return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], tree)
 
@@ -1109,20 +1129,9 @@ class NavEnv(Env):
     done = terminated | truncation
 
     # Reward (paper: progress only; the rest weighted 0 by default).
-    dt = cfg.control_dt
-    w = cfg.reward
-    roll, pitch, _, _ = jax.vmap(lambda q: _rpy(q[3:7]))(data.qpos)
     d_targets = targets - info["prev_targets"]
-    torque = data.ctrl / jnp.asarray(robot.TORQUE_LIMIT)
-    terms = {"progress": w.progress * (info["prev_goal_dist"] - g_d) / dt,
-             "success": w.success * success,
-             "fall": -w.fall * fall,
-             "alive": w.alive * jnp.ones_like(g_d),
-             "action_rate": -w.action_rate * jnp.mean(jnp.square(d_targets / dt), axis=-1),
-             "orientation": -w.orientation * (roll ** 2 + pitch ** 2),
-             "torque": -w.torque * jnp.mean(jnp.square(torque), axis=-1)}
-    terms = {k: jnp.where(finite, jnp.nan_to_num(v.astype(jnp.float32)), 0.0)
-             for k, v in terms.items()}
+    terms = reward_terms(cfg.reward, cfg.control_dt, info["prev_goal_dist"], g_d, success, fall,
+                         data.qpos[:, 3:7], d_targets, data.ctrl, finite)
     reward = sum(terms.values())
 
     # Episode metrics, non-zero on the final step only.

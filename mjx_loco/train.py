@@ -163,6 +163,48 @@ def reward_config(name: str) -> nav_env.RewardConfig:
   raise ValueError(f"reward={name!r} is invalid: accepted values are {REWARDS}")
 
 
+REWARD_WEIGHT_NAMES = tuple(f.name for f in dataclasses.fields(nav_env.RewardConfig))
+
+
+def _reward_weights(value) -> dict:
+  """``make_config``'s ``reward_weights`` as {name: float}: None, a mapping,
+  or (name, value) pairs (a recipe read back from JSON holds lists)."""
+  if value is None:
+    return {}
+  try:
+    pairs = list(value.items()) if isinstance(value, dict) else [tuple(p) for p in value]
+    if any(len(p) != 2 for p in pairs):
+      raise TypeError
+  except TypeError:
+    raise ValueError(f"reward_weights={value!r} is invalid: accepted is None, a mapping or "
+                     "(name, value) pairs") from None
+  out = {}
+  for name, weight in pairs:
+    if name not in REWARD_WEIGHT_NAMES:
+      raise ValueError(f"reward_weights={value!r} is invalid: {name!r} is no reward term; "
+                       f"accepted names are {REWARD_WEIGHT_NAMES}")
+    if name in out:
+      raise ValueError(f"reward_weights={value!r} is invalid: {name!r} is given twice")
+    if isinstance(weight, bool) or not isinstance(weight, (int, float, np.floating, np.integer)):
+      raise ValueError(f"reward_weights={value!r} is invalid: the weight of {name!r} must be "
+                       "a number")
+    out[name] = float(weight)
+  return out
+
+
+def parse_reward_weight(text: str) -> tuple:
+  """``--reward-weight NAME=VALUE`` as (name, float); ValueError naming the
+  flag otherwise (the name is checked by make_config)."""
+  name, sep, number = text.partition("=")
+  try:
+    if not sep or not name:
+      raise ValueError
+    return name.strip(), float(number)
+  except ValueError:
+    raise ValueError(f"--reward-weight={text!r} is invalid: accepted is NAME=VALUE with NAME "
+                     f"one of {REWARD_WEIGHT_NAMES} and VALUE a number") from None
+
+
 def cpu_env_config() -> nav_env.EnvConfig:
   base = nav_env.env_preset("tiny")
   # Targets within +-60 deg of the start heading (the GPU preset: any
@@ -183,7 +225,7 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
                 random_initial_phase: Optional[bool] = None,
                 linear_features: Optional[bool] = None,
                 normalize_lidar: Optional[bool] = None, max_noise_std: Optional[float] = None,
-                **ppo_overrides) -> TrainConfig:
+                reward_weights=None, **ppo_overrides) -> TrainConfig:
   """The run for a preset and variant; raises ValueError on impossible settings.
 
   ``reward``: None (the preset's, ``shaped``) or one of REWARDS.
@@ -206,7 +248,10 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
   running normaliser, std floored: ``networks.NetworkConfig.normalize_lidar``);
   not for the blind variant.
   ``max_noise_std``: None (the policy's std unbounded, as Brax's) or an
-  upper bound on it (``networks.NetworkConfig.max_noise_std``)."""
+  upper bound on it (``networks.NetworkConfig.max_noise_std``).
+  ``reward_weights``: None or a mapping (or (name, value) pairs) of
+  ``env.RewardConfig`` fields set over the ``reward`` choice, e.g.
+  ``{"orientation": 1.0}``; each value is checked by RewardConfig."""
   recipe = dict(ppo_overrides, preset=preset, variant=variant, num_envs=num_envs,
                 num_timesteps=num_timesteps, seed=seed,
                 families=tuple(families) if families else None,
@@ -229,6 +274,9 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     recipe["normalize_lidar"] = normalize_lidar
   if max_noise_std is not None:
     recipe["max_noise_std"] = max_noise_std
+  weights = _reward_weights(reward_weights)
+  if weights:
+    recipe["reward_weights"] = tuple(sorted(weights.items()))
   if preset not in PRESETS:
     raise ValueError(f"preset={preset!r} is invalid: accepted values are {PRESETS}")
   if variant not in VARIANTS:
@@ -253,6 +301,8 @@ def make_config(preset: str = "cpu", variant: str = "full", num_envs: Optional[i
     eval_envs = 84  # x 12 families: >= 1000 evaluation episodes
   if reward is not None:
     env_cfg = dataclasses.replace(env_cfg, reward=reward_config(reward))
+  if weights:  # RewardConfig checks each value, by name
+    env_cfg = dataclasses.replace(env_cfg, reward=dataclasses.replace(env_cfg.reward, **weights))
   if physics is not None:
     env_cfg = dataclasses.replace(env_cfg, physics=robot.physics_preset(physics))
   net_cfg = networks.NetworkConfig(
@@ -767,6 +817,12 @@ def main(argv=None):
   p.add_argument("--reward", default=None, choices=REWARDS,
                  help="shaped (default): the paper's progress reward plus a fall penalty worth "
                       "3 m of progress and a success bonus worth 1 m; paper: progress alone")
+  p.add_argument("--reward-weight", action="append", default=None, metavar="NAME=VALUE",
+                 help="set one reward weight over --reward's (repeatable): "
+                      f"{', '.join(REWARD_WEIGHT_NAMES)}; e.g. orientation=1 (a penalty on "
+                      "roll^2 + pitch^2 per step, rad^2) or action_rate=1e-4 (mean squared "
+                      "joint-target rate, rad^2/s^2); the terms are env.RewardConfig's. None "
+                      "of them is measured beyond the shaped preset's fall and success")
   p.add_argument("--physics", default=None, choices=robot.PRESETS,
                  help="training physics: paper (1 kHz x 10) or fast (500 Hz x 5; same 100 Hz "
                       "policy); default: the preset's (cpu: fast, gpu: paper). Given, the "
@@ -906,7 +962,9 @@ def main(argv=None):
   cfg = make_config(args.preset, args.variant, args.envs, args.steps, args.seed, families,
                     args.checkpoint_every, args.reward, args.physics, args.steering,
                     args.max_bearing, args.random_initial_phase, args.linear_features,
-                    args.normalize_lidar, args.max_noise_std, **overrides)
+                    args.normalize_lidar, args.max_noise_std,
+                    reward_weights=[parse_reward_weight(t) for t in args.reward_weight or ()] or None,
+                    **overrides)
   print(f"mjx_loco.train: preset {args.preset}, variant {args.variant}, "
         f"{cfg.ppo.num_envs} envs, {cfg.num_timesteps:,} steps "
         f"({cfg.num_iterations} iterations), devices {jax.local_devices()}", flush=True)

@@ -538,3 +538,31 @@ def test_nonfinite_env_is_reset_and_counted(started, step_fn, stand):
   again = step_fn(out, stand)
   assert not np.asarray(again.done).any()
   assert int(again.info["nonfinite_count"]) == 1
+
+
+def test_reward_terms_weigh_each_term_and_zero_a_nonfinite_step():
+  """``env.reward_terms``, the pure function behind every step's reward: each
+  term as its docstring says, for a batch of two steps, and nothing from a
+  non-finite one."""
+  w = E.RewardConfig(progress=1.0, success=100.0, fall=300.0, alive=0.5, action_rate=2.0,
+                     orientation=3.0, torque=4.0)
+  dt = 0.01
+  roll = 0.2  # about the trunk's x axis, no pitch
+  quat = jnp.array([[1.0, 0.0, 0.0, 0.0], [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]])
+  d_targets = jnp.stack([jnp.zeros(12), jnp.full(12, 0.01)])
+  ctrl = jnp.stack([jnp.zeros(12), jnp.asarray(robot.TORQUE_LIMIT) * 0.5])
+  terms = E.reward_terms(w, dt, jnp.array([2.0, 2.0]), jnp.array([1.995, 2.0]),
+                         jnp.array([True, False]), jnp.array([False, True]), quat, d_targets,
+                         ctrl, jnp.array([True, True]))
+  assert set(terms) == set(E.REWARD_TERMS)
+  got = {k: np.asarray(v) for k, v in terms.items()}
+  np.testing.assert_allclose(got["progress"], [0.5, 0.0], atol=1e-4)   # 5 mm in 10 ms
+  np.testing.assert_allclose(got["success"], [100.0, 0.0])
+  np.testing.assert_allclose(got["fall"], [0.0, -300.0])
+  np.testing.assert_allclose(got["alive"], [0.5, 0.5])
+  np.testing.assert_allclose(got["action_rate"], [0.0, -2.0 * 1.0], rtol=1e-5)  # (0.01/0.01)^2
+  np.testing.assert_allclose(got["orientation"], [0.0, -3.0 * roll ** 2], rtol=1e-5, atol=1e-7)
+  np.testing.assert_allclose(got["torque"], [0.0, -4.0 * 0.25], rtol=1e-5)
+  bad = E.reward_terms(w, dt, jnp.array([2.0]), jnp.array([jnp.nan]), jnp.array([False]),
+                       jnp.array([False]), quat[:1], d_targets[:1], ctrl[:1], jnp.array([False]))
+  assert all(float(v[0]) == 0.0 for v in bad.values())

@@ -384,6 +384,14 @@ def test_device_call_training_phases_take_the_variant(tmp_path):
   assert logged[0][logged[0].index("--out") + 1] == "runs/g10_s0.5_e0_kl"
   bad, logged = _dry_run("train", tmp_path / "kl_bad", LR_SCHEDULE="cosine")
   assert bad.returncode == 2 and "LR_SCHEDULE=cosine" in bad.stderr and not logged
+  _, logged = _dry_run("resume_eval", tmp_path / "w_eval", MAX_STD="0.1", NO_BASELINE="1",
+                       REWARD_WEIGHTS="orientation=1,action_rate=1e-4")
+  flags = [logged[0][i + 1] for i, a in enumerate(logged[0]) if a == "--reward-weight"]
+  assert flags == ["orientation=1", "action_rate=1e-4"]
+  assert (logged[0][logged[0].index("--resume") + 1] == "runs/g10_x0.1_worientation1_action_rate1e-4"
+          == logged[1][4])
+  bad, logged = _dry_run("train", tmp_path / "w_bad", REWARD_WEIGHTS="fall=1;rm")
+  assert bad.returncode == 2 and "REWARD_WEIGHTS=fall=1;rm" in bad.stderr and not logged
   bad, logged = _dry_run("train", tmp_path / "bad", VARIANT="single_family")
   assert bad.returncode == 2 and "VARIANT=single_family" in bad.stderr and not logged
 

@@ -472,6 +472,44 @@ def test_reward_choice():
     train.make_config("cpu", reward="sparse")
 
 
+def test_reward_weights_set_terms_over_the_reward_choice(main_configs):
+  """``reward_weights`` / ``--reward-weight NAME=VALUE``: RewardConfig fields
+  over the ``reward`` choice, in the recipe (a resume rebuilds them) only when
+  given; bad names, pairs and values raise before anything compiles."""
+  from mjx_loco import checkpoint
+  base = train.make_config("gpu")
+  assert "reward_weights" not in dict(base.recipe)
+  cfg = train.make_config("gpu", reward_weights={"orientation": 1, "fall": 500.0})
+  r = cfg.env.reward
+  assert (r.orientation, r.fall, r.success) == (1.0, 500.0, train.SHAPED_SUCCESS_BONUS)
+  assert ("reward_weights", (("fall", 500.0), ("orientation", 1.0))) in cfg.recipe
+  paper = train.make_config("cpu", reward="paper", reward_weights=[("alive", 0.1)]).env.reward
+  assert (paper.alive, paper.fall) == (0.1, 0.0)
+  recipe = json.loads(json.dumps(cfg.to_json()))["recipe"]
+  again = train.make_config(**{k: v for k, v in recipe})
+  assert again.env.reward == cfg.env.reward
+  assert checkpoint.config_fingerprint(again.to_json()) == checkpoint.config_fingerprint(
+      cfg.to_json()) != checkpoint.config_fingerprint(base.to_json())
+  for bad, match in (({"tilt": 1.0}, r"'tilt' is no reward term; accepted names are \('progress'"),
+                     ([("fall", 1.0), ("fall", 2.0)], "'fall' is given twice"),
+                     ({"fall": "big"}, "the weight of 'fall' must be a number"),
+                     ([("fall",)], r"accepted is None, a mapping or \(name, value\) pairs"),
+                     (3, r"accepted is None, a mapping or \(name, value\) pairs")):
+    with pytest.raises(ValueError, match=r"reward_weights=.* is invalid: " + match):
+      train.make_config("cpu", reward_weights=bad)
+  with pytest.raises(ValueError, match=r"reward\.orientation=inf is invalid"):
+    train.make_config("cpu", reward_weights={"orientation": float("inf")})
+  seen = main_configs
+  train.main(["--steps", "122880", "--reward-weight", "orientation=2",
+              "--reward-weight", "action_rate=1e-4"])
+  train.main(["--steps", "122880"])
+  assert (seen[0].env.reward.orientation, seen[0].env.reward.action_rate) == (2.0, 1e-4)
+  assert seen[1].env.reward == train.make_config("cpu").env.reward
+  for text in ("orientation", "=1", "orientation=x"):
+    with pytest.raises(ValueError, match=r"--reward-weight=.* is invalid: accepted is NAME=VALUE"):
+      train.main(["--steps", "122880", "--reward-weight", text])
+
+
 def test_physics_choice_trains_fast_and_evaluates_at_1khz():
   """``physics``: the training physics; given, evaluation runs at the paper's
   1 kHz in an env of the same tasks, observation and action."""
