@@ -821,8 +821,10 @@ def main(argv=None):
                  help="set one reward weight over --reward's (repeatable): "
                       f"{', '.join(REWARD_WEIGHT_NAMES)}; e.g. orientation=1 (a penalty on "
                       "roll^2 + pitch^2 per step, rad^2) or action_rate=1e-4 (mean squared "
-                      "joint-target rate, rad^2/s^2); the terms are env.RewardConfig's. None "
-                      "of them is measured beyond the shaped preset's fall and success")
+                      "joint-target rate, rad^2/s^2); the terms are env.RewardConfig's. "
+                      "Measured: orientation=1 on the CPU recipe made both seeds fall more "
+                      "(17 and 28 of 32 against 7 and 10; experiments/results/"
+                      "orientation_cpu_2026-12-22); the others are unmeasured")
   p.add_argument("--physics", default=None, choices=robot.PRESETS,
                  help="training physics: paper (1 kHz x 10) or fast (500 Hz x 5; same 100 Hz "
                       "policy); default: the preset's (cpu: fast, gpu: paper). Given, the "
