@@ -61,10 +61,12 @@
 # mujoco/experimental/ (the Studio GUI, 15.8 MB that nothing here imports):
 #   python benchmarks/slim_wheel.py /tmp/whl_out/mujoco-3.17.0-*.whl .whl/<same name>
 # (the original moved to /tmp/whl_out first), and move glfw and mediapy out.
-# For the peers' phases (bench, ppo) at the tree of 2026-12-22 (37 MiB)
-# slim the playground wheel too (`slim_wheel.py ... --playground`: 8.0 ->
-# 3.2 MB, three robots' copies of a texture Go1 does not read); with
-# pyopengl that is about 62.5 MiB. Not yet run on the device that way.
+# For the peers' phases (bench, ppo) slim the playground wheel too
+# (`slim_wheel.py ... --playground`: 8.0 -> 3.2 MB, three robots' copies of
+# a texture Go1 does not read). Measured in disk blocks on 2026-12-22
+# (`git ls-files -z | xargs -0 du -ck | tail -1`, `du -sk .whl .peers`):
+# tree 37,428 KiB, every wheel slimmed 25,508 KiB, .peers 52 KiB: 61.5
+# MiB; the training set alone 55.3 MiB. Not yet run on the device that way.
 # MJX_LOCO_REV: the committed revision the tree is (the device copy has no .git).
 # The persistent compile cache lives in .jax_cache_gpu: on a warm machine a
 # later call finds it there (and the checkpoints in runs/).

@@ -2,7 +2,8 @@
 
 The device tool carries the working tree and ``.whl/`` together, 64 MiB at
 most (counted in disk blocks). On 2026-12-21 the tracked tree took 32 MiB
-and the training phases' wheels 34 MiB: over. Of mujoco 3.17.0's 26.7 MB
+and the training phases' wheels 34 MiB: over (``git ls-files -z | xargs -0
+du -ck | tail -1``, ``du -sk .whl``). Of mujoco 3.17.0's 26.7 MB
 wheel, 15.8 MB is ``mujoco/experimental/`` (the Studio GUI, Dear ImGui and
 ImPlot), which neither mujoco.mjx, brax nor mjx_loco imports; without it
 the wheel is 10.9 MB.

@@ -163,9 +163,6 @@ def reward_config(name: str) -> nav_env.RewardConfig:
   raise ValueError(f"reward={name!r} is invalid: accepted values are {REWARDS}")
 
 
-REWARD_WEIGHT_NAMES = tuple(f.name for f in dataclasses.fields(nav_env.RewardConfig))
-
-
 def _reward_weights(value) -> dict:
   """``make_config``'s ``reward_weights`` as {name: float}: None, a mapping,
   or (name, value) pairs (a recipe read back from JSON holds lists)."""
@@ -180,9 +177,9 @@ def _reward_weights(value) -> dict:
                      "(name, value) pairs") from None
   out = {}
   for name, weight in pairs:
-    if name not in REWARD_WEIGHT_NAMES:
+    if name not in nav_env.REWARD_TERMS:
       raise ValueError(f"reward_weights={value!r} is invalid: {name!r} is no reward term; "
-                       f"accepted names are {REWARD_WEIGHT_NAMES}")
+                       f"accepted names are {nav_env.REWARD_TERMS}")
     if name in out:
       raise ValueError(f"reward_weights={value!r} is invalid: {name!r} is given twice")
     if isinstance(weight, bool) or not isinstance(weight, (int, float, np.floating, np.integer)):
@@ -202,7 +199,7 @@ def parse_reward_weight(text: str) -> tuple:
     return name.strip(), float(number)
   except ValueError:
     raise ValueError(f"--reward-weight={text!r} is invalid: accepted is NAME=VALUE with NAME "
-                     f"one of {REWARD_WEIGHT_NAMES} and VALUE a number") from None
+                     f"one of {nav_env.REWARD_TERMS} and VALUE a number") from None
 
 
 def cpu_env_config() -> nav_env.EnvConfig:
@@ -819,7 +816,7 @@ def main(argv=None):
                       "3 m of progress and a success bonus worth 1 m; paper: progress alone")
   p.add_argument("--reward-weight", action="append", default=None, metavar="NAME=VALUE",
                  help="set one reward weight over --reward's (repeatable): "
-                      f"{', '.join(REWARD_WEIGHT_NAMES)}; e.g. orientation=1 (a penalty on "
+                      f"{', '.join(nav_env.REWARD_TERMS)}; e.g. orientation=1 (a penalty on "
                       "roll^2 + pitch^2 per step, rad^2) or action_rate=1e-4 (mean squared "
                       "joint-target rate, rad^2/s^2); the terms are env.RewardConfig's. "
                       "Measured: orientation=1 on the CPU recipe made both seeds fall more "

@@ -555,6 +555,8 @@ def test_reward_terms_weigh_each_term_and_zero_a_nonfinite_step():
                          jnp.array([True, False]), jnp.array([False, True]), quat, d_targets,
                          ctrl, jnp.array([True, True]))
   assert set(terms) == set(E.REWARD_TERMS)
+  # one weight per term, of the same name (train --reward-weight accepts REWARD_TERMS)
+  assert tuple(f.name for f in dataclasses.fields(E.RewardConfig)) == E.REWARD_TERMS
   got = {k: np.asarray(v) for k, v in terms.items()}
   np.testing.assert_allclose(got["progress"], [0.5, 0.0], atol=1e-4)   # 5 mm in 10 ms
   np.testing.assert_allclose(got["success"], [100.0, 0.0])
