@@ -107,7 +107,11 @@ def test_rollout_passes_deterministic_to_the_policy(nav):
                   deterministic=True)
   np.testing.assert_array_equal(res.record["action"],
                                 np.broadcast_to(np.asarray(params), (3, 2) + params.shape))
-  assert any(k[-1] is True and k[1] is noisy_stand for k in R._ROLLOUT_CACHE)
+  # The compiled rollouts are told apart by the flag: the same sizes left to
+  # the policy's own default (sampling) get the noise, not the mean compiled
+  # above (one more small compile).
+  sampled = R.rollout(nav, noisy_stand, params, jax.random.PRNGKey(0), 2, 3, record=("action",))
+  assert not np.allclose(sampled.record["action"], res.record["action"])
 
 
 @pytest.fixture(scope="module")
