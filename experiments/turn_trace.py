@@ -14,7 +14,8 @@ from the trunk's yaw the turn it makes:
 * ``heading0_deg``: g_h at the episode's first step (the side it starts to);
 * ``turned_deg``: the trunk's net yaw change (unwrapped) from the first step
   to the first step with |g_h| <= ``--aligned-deg`` (the end of the episode
-  if it never gets there); ``short_way``: whether that turn has g_h's sign;
+  if it never gets there); ``short_way``: whether that turn has g_h's sign
+  (None when the target starts within ``--aligned-deg``: no turn needed);
 * ``aligned_step`` (None: never aligned), ``length``, ``outcome`` (fall,
   success, timeout, out_of_bounds, nonfinite, or unfinished when the
   rollout ended first), the fall tests that fired;
@@ -82,7 +83,8 @@ def first_episodes(done, heading, yaw, roll, pitch, metrics: dict, aligned_deg: 
     rows.append(dict(
         env=e, heading0_deg=round(math.degrees(float(h[0])), 2),
         turned_deg=round(math.degrees(turned), 1),
-        short_way=bool(np.sign(turned) == np.sign(h[0])) if turned != 0 else False,
+        short_way=(None if aligned == 0 else
+                   bool(turned != 0 and np.sign(turned) == np.sign(h[0]))),
         aligned_step=aligned, length=end + 1, outcome=outcome, fall_tests=causes,
         roll_deg=round(math.degrees(float(np.max(np.abs(roll[tail, e])))), 1),
         pitch_deg=round(math.degrees(float(np.max(np.abs(pitch[tail, e])))), 1),
@@ -91,13 +93,14 @@ def first_episodes(done, heading, yaw, roll, pitch, metrics: dict, aligned_deg: 
 
 
 def group(rows: list) -> dict:
-  """Episodes, falls and successes by start side and turn direction."""
+  """Episodes, falls and successes by start side and turn direction
+  (``target_<side>_ahead``: the target started within the aligned cone)."""
   out = {}
   for side in ("left", "right"):
-    for way in ("short", "long"):
+    for way, name in ((True, "turned_short_way"), (False, "turned_long_way"), (None, "ahead")):
       sel = [r for r in rows if (r["heading0_deg"] >= 0) == (side == "left")
-             and r["short_way"] == (way == "short")]
-      out[f"target_{side}_turned_{way}_way"] = dict(
+             and r["short_way"] is way]
+      out[f"target_{side}_{name}"] = dict(
           n=len(sel), fall=sum(r["outcome"] == "fall" for r in sel),
           success=sum(r["outcome"] == "success" for r in sel))
   return out

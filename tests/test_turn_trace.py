@@ -56,11 +56,17 @@ def test_first_episode_turn_side_outcome_and_tail():
   assert r1["short_way"] is True and r1["aligned_step"] == 1 and r1["turned_deg"] == 10.0
   assert (r1["length"], r1["outcome"]) == (3, "success")
   assert (r2["outcome"], r2["aligned_step"], r2["length"]) == ("unfinished", None, steps)
-  assert r2["turned_deg"] == 0.0 and r2["short_way"] is False
-  groups = turn_trace.group(rows)
+  assert r2["turned_deg"] == 0.0 and r2["short_way"] is False   # never turned: not the short way
+  # a target inside the aligned cone from the start needs no turn
+  ahead = turn_trace.first_episodes(done[:, 1:2], np.full((steps, 1), np.radians(-20.0)),
+                                    yaw[:, 1:2], roll[:, 1:2], roll[:, 1:2],
+                                    {k: v[:, 1:2] for k, v in metrics.items()}, 30.0)[0]
+  assert ahead["aligned_step"] == 0 and ahead["short_way"] is None
+  groups = turn_trace.group(rows + [ahead])
   assert groups["target_right_turned_long_way"] == dict(n=2, fall=1, success=0)
   assert groups["target_left_turned_short_way"] == dict(n=1, fall=0, success=1)
-  assert sum(g["n"] for g in groups.values()) == envs
+  assert groups["target_right_ahead"] == dict(n=1, fall=0, success=1)
+  assert sum(g["n"] for g in groups.values()) == envs + 1
 
 
 @pytest.mark.parametrize("argv, text", [
