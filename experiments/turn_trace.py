@@ -132,11 +132,12 @@ def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:
   from experiments import tables
-  from mjx_loco import jax_cache, robot
+  from mjx_loco import jax_cache, robot, terrain
   p = argparse.ArgumentParser(prog="python experiments/turn_trace.py", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("run_dir", help="a trained run (mjx_loco.train --out DIR, or its exported policy)")
-  p.add_argument("--family", default="flat", help="the one terrain family of every task")
+  p.add_argument("--family", default="flat",
+                 help=f"the one terrain family of every task (one of {', '.join(terrain.FAMILIES)})")
   p.add_argument("--envs", type=int, default=32, help="environments: one first episode each")
   p.add_argument("--steps", type=int, default=1200,
                  help="policy steps of the rollout (an episode still running at the end is "

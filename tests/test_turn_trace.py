@@ -82,6 +82,15 @@ def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
   assert text in str(e.value)
 
 
+def test_help_documents_every_flag(capsys):
+  with pytest.raises(SystemExit):
+    turn_trace.main(["--help"])
+  out = capsys.readouterr().out
+  for flag in ("run_dir", "--family", "--envs", "--steps", "--physics", "--aligned-deg", "--out",
+               "stepping_stones", "short_way"):
+    assert flag in out, flag
+
+
 def test_a_committed_run_traced(tmp_path):
   # 2 environments x 12 steps of the committed CPU run on flat ground (a
   # rollout of its own: about a minute's compile on 2 cores)
