@@ -40,8 +40,7 @@ from typing import Optional, Sequence
 if __package__ in (None, ""):
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-TAIL = 25          # steps before an episode's end whose roll and pitch are reported
-POLICY_HZ = 100.0  # the env's policy rate (the yaw rate's unit is per second)
+TAIL = 25  # steps before an episode's end whose roll and pitch are reported
 OUTCOMES = ("fall", "success", "timeout", "out_of_bounds", "nonfinite")
 
 
@@ -56,10 +55,12 @@ def check_args(family: str, envs: int, steps: int, aligned_deg: float) -> None:
     raise ValueError(f"aligned_deg={aligned_deg!r} is invalid: accepted range is (0, 180)")
 
 
-def first_episodes(done, heading, yaw, roll, pitch, metrics: dict, aligned_deg: float) -> list:
+def first_episodes(done, heading, yaw, roll, pitch, metrics: dict, aligned_deg: float,
+                   policy_dt: float = 0.01) -> list:
   """Per-environment rows of the first episode, from recorded (steps, envs)
   arrays: ``done`` (bool), ``heading`` (g_h, rad), ``yaw``, ``roll``,
-  ``pitch`` (rad) and the episode ``metrics`` (valid where done)."""
+  ``pitch`` (rad) and the episode ``metrics`` (valid where done);
+  ``policy_dt``: seconds per recorded step (the yaw rate's unit)."""
   import numpy as np
   done = np.asarray(done, bool)
   steps, envs = done.shape
@@ -79,7 +80,7 @@ def first_episodes(done, heading, yaw, roll, pitch, metrics: dict, aligned_deg: 
                 and float(metrics[k][end, e]) > 0]
     else:
       outcome, causes = "unfinished", []
-    rate = (float(np.mean(np.abs(np.diff(unwrapped)))) * POLICY_HZ if end > 0 else 0.0)
+    rate = (float(np.mean(np.abs(np.diff(unwrapped)))) / policy_dt if end > 0 else 0.0)
     rows.append(dict(
         env=e, heading0_deg=round(math.degrees(float(h[0])), 2),
         turned_deg=round(math.degrees(turned), 1),
@@ -126,7 +127,8 @@ def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[
   target = np.asarray(res.record["obs"]["target"])          # (steps, envs, 3)
   rpy = np.asarray(res.record["base_rpy"])
   rows = first_episodes(res.done, np.arctan2(target[..., 1], target[..., 2]), rpy[..., 2],
-                        rpy[..., 0], rpy[..., 1], res.episode_metrics, aligned_deg)
+                        rpy[..., 0], rpy[..., 1], res.episode_metrics, aligned_deg,
+                        cfg.physics.control_dt)
   return dict(episodes=rows, groups=group(rows), wall_s=round(time.perf_counter() - t0, 1))
 
 

@@ -53,6 +53,9 @@ def test_first_episode_turn_side_outcome_and_tail():
   assert r0["roll_deg"] == pytest.approx(70.0)   # the episode's own tail, not the next one's
   # mean |yaw rate| over the episode: 20, 20, 30, 0 deg per step at 100 Hz
   assert r0["yaw_rate_deg_s"] == pytest.approx(100 * 70 / 4)
+  slow = turn_trace.first_episodes(done, heading, yaw, roll, np.zeros_like(roll), metrics, 30.0,
+                                   policy_dt=0.02)[0]   # a 50 Hz policy: half the rate
+  assert slow["yaw_rate_deg_s"] == pytest.approx(50 * 70 / 4)
   assert r1["short_way"] is True and r1["aligned_step"] == 1 and r1["turned_deg"] == 10.0
   assert (r1["length"], r1["outcome"]) == (3, "success")
   assert (r2["outcome"], r2["aligned_step"], r2["length"]) == ("unfinished", None, steps)
