@@ -24,7 +24,10 @@ from the trunk's yaw the turn it makes:
   over the whole episode.
 
 Grouped (``groups``) by the side the target starts on and by whether the
-robot turned the short way: episodes, falls and successes of each.
+robot turned the short way: episodes, falls and successes of each. Banded
+(``bands``) by side and by whether |g_h| started within 90 deg: outcomes,
+how many episodes ever faced the target, the yaw rates' median and range,
+the falls' final |roll| range and the largest |roll| of the other episodes.
 ``--physics``: the rollout's physics (default: the run's own).
 """
 
@@ -107,6 +110,28 @@ def group(rows: list) -> dict:
   return out
 
 
+def bands(rows: list) -> dict:
+  """The episodes by start side and |g_h| within / beyond 90 deg (module doc)."""
+  import numpy as np
+  out = {}
+  for side in ("left", "right"):
+    for reach in ("within", "beyond"):
+      sel = [r for r in rows if (r["heading0_deg"] >= 0) == (side == "left")
+             and (abs(r["heading0_deg"]) < 90.0) == (reach == "within")]
+      falls = [r["roll_deg"] for r in sel if r["outcome"] == "fall"]
+      others = [r["roll_deg"] for r in sel if r["outcome"] != "fall"]
+      rates = [r["yaw_rate_deg_s"] for r in sel]
+      band = dict(n=len(sel), faced=sum(r["aligned_step"] is not None for r in sel))
+      band.update({o: sum(r["outcome"] == o for r in sel) for o in OUTCOMES + ("unfinished",)})
+      band.update(
+          yaw_rate_deg_s=(dict(median=float(np.median(rates)), min=min(rates), max=max(rates))
+                          if rates else None),
+          fall_roll_deg=[min(falls), max(falls)] if falls else None,
+          max_roll_no_fall_deg=max(others) if others else None)
+      out[f"{side}_{reach}_90"] = band
+  return out
+
+
 def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[str] = None,
             aligned_deg: float = 30.0, seed_offset: int = 1) -> dict:
   import dataclasses
@@ -129,7 +154,7 @@ def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[
   rows = first_episodes(res.done, np.arctan2(target[..., 1], target[..., 2]), rpy[..., 2],
                         rpy[..., 0], rpy[..., 1], res.episode_metrics, aligned_deg,
                         cfg.physics.control_dt)
-  return dict(episodes=rows, groups=group(rows), wall_s=round(time.perf_counter() - t0, 1))
+  return dict(episodes=rows, groups=group(rows), bands=bands(rows), wall_s=round(time.perf_counter() - t0, 1))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> dict:
@@ -161,6 +186,8 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                 stamp=tables.script_stamp(argv))
   for name, g in report["groups"].items():
     print(f"{name}: n {g['n']}, fall {g['fall']}, success {g['success']}")
+  for name, b in report["bands"].items():
+    print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in b.items()))
   tables.write_report(args.out, report)
   return report
 

@@ -112,6 +112,7 @@ def test_rollout_passes_deterministic_to_the_policy(nav):
   # above (one more small compile).
   sampled = R.rollout(nav, noisy_stand, params, jax.random.PRNGKey(0), 2, 3, record=("action",))
   assert not np.allclose(sampled.record["action"], res.record["action"])
+  assert any(k[-1] is True and k[1] is noisy_stand for k in R._ROLLOUT_CACHE)
 
 
 @pytest.fixture(scope="module")

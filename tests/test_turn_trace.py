@@ -70,6 +70,17 @@ def test_first_episode_turn_side_outcome_and_tail():
   assert groups["target_left_turned_short_way"] == dict(n=1, fall=0, success=1)
   assert groups["target_right_ahead"] == dict(n=1, fall=0, success=1)
   assert sum(g["n"] for g in groups.values()) == envs + 1
+  b = turn_trace.bands(rows + [ahead])
+  assert sum(v["n"] for v in b.values()) == envs + 1
+  # env 0 (-90 deg: beyond) and env 2 (-60: within) start to the right
+  assert (b["right_beyond_90"]["n"], b["right_beyond_90"]["fall"]) == (1, 1)
+  assert b["right_beyond_90"]["fall_roll_deg"] == [pytest.approx(70.0)] * 2
+  assert b["right_beyond_90"]["max_roll_no_fall_deg"] is None
+  assert b["right_within_90"]["n"] == 2 and b["right_within_90"]["unfinished"] == 1
+  assert b["right_within_90"]["success"] == 1 and b["right_within_90"]["faced"] == 1
+  assert b["left_within_90"]["faced"] == 1 and b["left_within_90"]["fall_roll_deg"] is None
+  assert b["left_within_90"]["yaw_rate_deg_s"]["median"] == pytest.approx(r1["yaw_rate_deg_s"])
+  assert b["left_beyond_90"] == dict(b["left_beyond_90"], n=0, yaw_rate_deg_s=None)
 
 
 @pytest.mark.parametrize("argv, text", [
@@ -107,4 +118,5 @@ def test_a_committed_run_traced(tmp_path):
     assert 1 <= r["length"] <= 12 and r["outcome"] in turn_trace.OUTCOMES + ("unfinished", "other")
     assert math.isfinite(r["turned_deg"]) and r["roll_deg"] >= 0.0
   assert sum(g["n"] for g in report["groups"].values()) == 2
+  assert sum(b["n"] for b in report["bands"].values()) == 2
   assert json.loads(out.read_text())["stamp"]["revision"]
