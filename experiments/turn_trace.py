@@ -7,7 +7,7 @@
 script tells what the robot did on the way. It runs ``rollout.rollout``
 (mean actions) on tasks of one family and reads each environment's FIRST
 episode from the recorded steps (the rollout resets into new tasks after
-it): from the ``target`` observation the target's heading relative to the
+it): from the ``target`` observation (recorded alone) the target's heading relative to the
 robot (g_h, counter-clockwise positive, so negative is to the right), and
 from the trunk's yaw the turn it makes:
 
@@ -148,8 +148,8 @@ def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[
       cfg, terrain=dataclasses.replace(cfg.terrain, weights={family: 1.0})))
   t0 = time.perf_counter()
   res = rollout.rollout(env, run.policy, params, jax.random.PRNGKey(run.cfg.seed + seed_offset),
-                        envs, steps, record=("obs", "base_rpy"), deterministic=True)
-  target = np.asarray(res.record["obs"]["target"])          # (steps, envs, 3)
+                        envs, steps, record=("target", "base_rpy"), deterministic=True)
+  target = np.asarray(res.record["target"])          # (steps, envs, 3)
   rpy = np.asarray(res.record["base_rpy"])
   rows = first_episodes(res.done, np.arctan2(target[..., 1], target[..., 2]), rpy[..., 2],
                         rpy[..., 0], rpy[..., 1], res.episode_metrics, aligned_deg,

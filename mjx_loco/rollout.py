@@ -52,8 +52,11 @@ from mjx_loco.env import (EPISODE_METRICS, FALL_CAUSES, NavEnv, longest_time_lim
 
 Policy = Callable[..., jax.Array]
 
-RECORDABLE = ("reward", "done", "action", "obs", "base_position", "base_rpy", "foot_heights",
-              "foot_positions", "joint_angles", "goal_distance", "family")
+# 'target' is the observation's [g_d, sin g_h, cos g_h] alone: what a study of
+# the robot's heading needs, without the whole observation's memory (its
+# scan: ~130 MB for 48 envs x 1200 steps).
+RECORDABLE = ("reward", "done", "action", "obs", "target", "base_position", "base_rpy",
+              "foot_heights", "foot_positions", "joint_angles", "goal_distance", "family")
 
 # Traces of the compiled functions, by name (a test reads them: compile once).
 TRACE_COUNTS: collections.Counter = collections.Counter()
@@ -139,6 +142,8 @@ def _records(nav: NavEnv, state, action, nstate, names) -> dict:
       out[name] = action
     elif name == "obs":
       out[name] = state.obs
+    elif name == "target":
+      out[name] = state.obs["target"]
     elif name == "base_position":
       out[name] = data.qpos[:, :3]
     elif name == "base_rpy":

@@ -18,7 +18,7 @@ from mjx_loco import terrain
 NUM_ENVS = 4
 NUM_STEPS = 30
 EPISODE_LENGTH = 10
-RECORD = ("foot_heights", "base_position", "reward", "family")
+RECORD = ("foot_heights", "base_position", "reward", "family", "target", "goal_distance")
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +79,19 @@ def test_rollout_records_foot_heights(first_rollout):
   assert np.median(np.abs(feet[5:])) < 0.01
   # The base starts at the task's start after every reset.
   assert result.record["base_position"].shape == (NUM_STEPS, NUM_ENVS, 3)
+
+
+def test_rollout_records_target(first_rollout):
+  result, _ = first_rollout
+  target = result.record["target"]
+  assert target.shape == (NUM_STEPS, NUM_ENVS, 3)
+  # [g_d, sin g_h, cos g_h]: g_d is the distance the env tracks for its
+  # reward at the same state, and the heading a unit vector.
+  np.testing.assert_allclose(target[..., 0], result.record["goal_distance"], rtol=1e-6)
+  np.testing.assert_allclose(np.hypot(target[..., 1], target[..., 2]), 1.0, atol=1e-5)
+  # Standing still, the target's distance changes only at a reset (a new task).
+  d = np.abs(np.diff(target[..., 0], axis=0))
+  assert d[~result.done[:-1]].max() < 0.05 < d[result.done[:-1]].max()
 
 
 def test_rollout_rejects_bad_arguments(nav):
