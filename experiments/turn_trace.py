@@ -7,9 +7,10 @@
 script tells what the robot did on the way. It runs ``rollout.rollout``
 (mean actions) on tasks of one family and reads each environment's FIRST
 episode from the recorded steps (the rollout resets into new tasks after
-it): from the ``target`` observation (recorded alone) the target's heading relative to the
-robot (g_h, counter-clockwise positive, so negative is to the right), and
-from the trunk's yaw the turn it makes:
+it): from the ``target`` observation (recorded alone, not the whole
+observation) the target's heading relative to the robot (g_h,
+counter-clockwise positive, so negative is to the right), and from the
+trunk's yaw the turn it makes:
 
 * ``heading0_deg``: g_h at the episode's first step (the side it starts to);
 * ``turned_deg``: the trunk's net yaw change (unwrapped) from the first step
