@@ -29,7 +29,12 @@ robot turned the short way: episodes, falls and successes of each. Banded
 (``bands``) by side and by whether |g_h| started within 90 deg: outcomes,
 how many episodes ever faced the target, the yaw rates' median and range,
 the falls' final |roll| range and the largest |roll| of the other episodes.
-``--physics``: the rollout's physics (default: the run's own).
+``--physics``: the rollout's physics (default: the run's own). ``--scan``:
+what the policy is shown as its LiDAR scan (``scan_probe.MODES``): its own
+(default), another episode's of the same family, or every ray a miss; the
+env, its physics and its rewards are untouched. A trace with ``--scan miss``
+beside the ordinary one tells whether a turn or a fall comes from what the
+policy sees (a blind policy's traces are the same by construction).
 """
 
 from __future__ import annotations
@@ -48,8 +53,12 @@ TAIL = 25  # steps before an episode's end whose roll and pitch are reported
 OUTCOMES = ("fall", "success", "timeout", "out_of_bounds", "nonfinite")
 
 
-def check_args(family: str, envs: int, steps: int, aligned_deg: float) -> None:
+def check_args(family: str, envs: int, steps: int, aligned_deg: float,
+               scan: str = "own") -> None:
+  from experiments import scan_probe
   from mjx_loco import terrain
+  if scan not in scan_probe.MODES:
+    raise ValueError(f"scan={scan!r} is invalid: accepted values are {scan_probe.MODES}")
   if family not in terrain.FAMILIES:
     raise ValueError(f"family={family!r} is invalid: accepted values are {terrain.FAMILIES}")
   for name, v in (("envs", envs), ("steps", steps)):
@@ -134,12 +143,12 @@ def bands(rows: list) -> dict:
 
 
 def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[str] = None,
-            aligned_deg: float = 30.0, seed_offset: int = 1) -> dict:
+            aligned_deg: float = 30.0, seed_offset: int = 1, scan: str = "own") -> dict:
   import dataclasses
 
   import jax
   import numpy as np
-  from experiments import tables
+  from experiments import scan_probe, tables
   from mjx_loco import env as nav_env
   from mjx_loco import rollout, train
   run, params = train.load_policy(run_dir)
@@ -147,8 +156,10 @@ def measure(run_dir: str, family: str, envs: int, steps: int, physics: Optional[
   cfg = base.config
   env = nav_env.NavEnv(dataclasses.replace(
       cfg, terrain=dataclasses.replace(cfg.terrain, weights={family: 1.0})))
+  # One family in the whole batch: ``swapped`` rolls the scans across all envs.
+  policy = scan_probe.scan_swapped_policy(run.policy, scan, envs)
   t0 = time.perf_counter()
-  res = rollout.rollout(env, run.policy, params, jax.random.PRNGKey(run.cfg.seed + seed_offset),
+  res = rollout.rollout(env, policy, params, jax.random.PRNGKey(run.cfg.seed + seed_offset),
                         envs, steps, record=("target", "base_rpy"), deterministic=True)
   target = np.asarray(res.record["target"])          # (steps, envs, 3)
   rpy = np.asarray(res.record["base_rpy"])
@@ -174,16 +185,19 @@ def main(argv: Optional[Sequence[str]] = None) -> dict:
                  help="the rollout's physics preset (default: the run's own)")
   p.add_argument("--aligned-deg", type=float, default=30.0,
                  help="|g_h| at or below which the robot counts as turned to its target")
+  p.add_argument("--scan", default="own",
+                 help="the LiDAR scan the policy is shown: own (default), swapped (another "
+                      "episode's, same family) or miss (every ray at the maximum range)")
   p.add_argument("--out", default=None, help="write the JSON here")
   args = p.parse_args(argv)
-  check_args(args.family, args.envs, args.steps, args.aligned_deg)
+  check_args(args.family, args.envs, args.steps, args.aligned_deg, args.scan)
   if not os.path.isdir(args.run_dir):
     raise ValueError(f"run_dir={args.run_dir!r} is invalid: accepted values are existing run "
                      "directories")
   jax_cache.enable_from_env()
-  report = dict(run_dir=args.run_dir, family=args.family,
+  report = dict(run_dir=args.run_dir, family=args.family, scan=args.scan,
                 **measure(args.run_dir, args.family, args.envs, args.steps, args.physics,
-                          args.aligned_deg),
+                          args.aligned_deg, scan=args.scan),
                 stamp=tables.script_stamp(argv))
   for name, g in report["groups"].items():
     print(f"{name}: n {g['n']}, fall {g['fall']}, success {g['success']}")

@@ -88,6 +88,7 @@ def test_first_episode_turn_side_outcome_and_tail():
     ([RUN_DIR, "--envs", "0"], "envs=0"),
     ([RUN_DIR, "--steps", "0"], "steps=0"),
     ([RUN_DIR, "--aligned-deg", "180"], "aligned_deg=180.0"),
+    ([RUN_DIR, "--scan", "blank"], "scan='blank'"),
     (["/nonexistent/run"], "run_dir='/nonexistent/run'"),
 ])
 def test_bad_flags_raise_before_anything_loads(argv, text, no_training):
@@ -101,7 +102,7 @@ def test_help_documents_every_flag(capsys):
     turn_trace.main(["--help"])
   out = capsys.readouterr().out
   for flag in ("run_dir", "--family", "--envs", "--steps", "--physics", "--aligned-deg", "--out",
-               "stepping_stones", "short_way"):
+               "--scan", "miss", "stepping_stones", "short_way"):
     assert flag in out, flag
 
 
@@ -120,3 +121,41 @@ def test_a_committed_run_traced(tmp_path):
   assert sum(g["n"] for g in report["groups"].values()) == 2
   assert sum(b["n"] for b in report["bands"].values()) == 2
   assert json.loads(out.read_text())["stamp"]["revision"]
+
+
+def test_scan_modes_reach_the_policy(monkeypatch):
+  """``--scan miss``: the rollout's policy is the run's policy shown every ray
+  at the maximum range (checked on the committed run's own network, no
+  rollout compiled: ``rollout.rollout`` is intercepted)."""
+  import jax
+  import jax.numpy as jnp
+  from mjx_loco import rollout, train
+
+  class Stop(Exception):
+    pass
+
+  seen = {}
+
+  def intercept(env, policy, params, key, envs, steps, **kw):
+    seen.update(env=env, policy=policy, params=params, envs=envs, record=kw["record"])
+    raise Stop
+
+  monkeypatch.setattr(rollout, "rollout", intercept)
+  with pytest.raises(Stop):
+    turn_trace.measure(RUN_DIR, "flat", 2, 5, scan="miss")
+  assert seen["envs"] == 2 and seen["record"] == ("target", "base_rpy")
+  run, _ = train.load_policy(RUN_DIR)
+  sizes = seen["env"].observation_size
+  obs = {k: jax.random.uniform(jax.random.PRNGKey(i), (2,) + shape)
+         for i, (k, shape) in enumerate(sorted(sizes.items()))}
+  key = jax.random.PRNGKey(0)
+  got = seen["policy"](seen["params"], obs, key, deterministic=True)
+  want = run.policy(seen["params"], dict(obs, lidar=jnp.ones_like(obs["lidar"])), key,
+                    deterministic=True)
+  np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+  own = run.policy(seen["params"], obs, key, deterministic=True)
+  assert not np.allclose(own, want)   # this network reads the scan: the check can fail
+  with pytest.raises(Stop):
+    turn_trace.measure(RUN_DIR, "flat", 2, 5)   # default: its own scan
+  np.testing.assert_allclose(seen["policy"](seen["params"], obs, key, deterministic=True), own,
+                             rtol=1e-6, atol=1e-6)
